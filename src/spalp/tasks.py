@@ -1,0 +1,166 @@
+"""Bounded continuous task spaces.
+
+A task is a point of a box ``[low, high]`` in ``d`` dimensions, in the units of the environment
+(for example stump height in metres). Teachers work internally in the unit cube ``[0, 1]^d``;
+:class:`TaskSpace` maps between the two and validates tasks coming from the outside.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = ["TaskSpace"]
+
+# Tasks this far outside the bounds (relative to the width of the box) are accepted and clipped:
+# they come from float round-off in unit <-> task conversions, not from a caller's mistake.
+_BOUNDS_RTOL = 1e-9
+
+
+class TaskSpace:
+    """The box ``[low, high]`` of ``d`` task parameters.
+
+    Parameters
+    ----------
+    low, high:
+        Lower and upper bounds, array-like of shape ``(d,)`` (a scalar means ``d = 1``). They must be
+        finite and ``low < high`` in every dimension.
+    names:
+        Optional names of the ``d`` parameters, used in error messages, plots and tables.
+    """
+
+    def __init__(self, low: ArrayLike, high: ArrayLike, names: Sequence[str] | None = None):
+        low_arr = np.atleast_1d(np.asarray(low, dtype=np.float64))
+        high_arr = np.atleast_1d(np.asarray(high, dtype=np.float64))
+        if low_arr.ndim != 1 or high_arr.ndim != 1:
+            raise ValueError(
+                f"TaskSpace bounds must be 1-D, got low of shape {low_arr.shape} and high of "
+                f"shape {high_arr.shape}"
+            )
+        if low_arr.shape != high_arr.shape:
+            raise ValueError(
+                f"TaskSpace bounds must have the same shape, got low {low_arr.shape} and "
+                f"high {high_arr.shape}"
+            )
+        if low_arr.size == 0:
+            raise ValueError("TaskSpace needs at least one dimension, got empty bounds")
+        if not (np.all(np.isfinite(low_arr)) and np.all(np.isfinite(high_arr))):
+            raise ValueError(f"TaskSpace bounds must be finite, got low={low_arr}, high={high_arr}")
+        bad = np.flatnonzero(~(low_arr < high_arr))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(
+                f"TaskSpace needs low < high in every dimension; dimension {i} has "
+                f"low={low_arr[i]!r} >= high={high_arr[i]!r}"
+            )
+        if names is None:
+            names_t = tuple(f"x{i}" for i in range(low_arr.size))
+        else:
+            names_t = tuple(str(n) for n in names)
+            if len(names_t) != low_arr.size:
+                raise ValueError(
+                    f"TaskSpace got {len(names_t)} names for {low_arr.size} dimensions: {names_t}"
+                )
+        low_arr.setflags(write=False)
+        high_arr.setflags(write=False)
+        self.low = low_arr
+        self.high = high_arr
+        self.names = names_t
+        self._width = high_arr - low_arr
+
+    @property
+    def dim(self) -> int:
+        """Number of task parameters ``d``."""
+        return int(self.low.size)
+
+    @classmethod
+    def unit(cls, dim: int, names: Sequence[str] | None = None) -> TaskSpace:
+        """The unit cube ``[0, 1]^dim``."""
+        if int(dim) != dim or dim < 1:
+            raise ValueError(f"dim must be a positive integer, got {dim!r}")
+        return cls(np.zeros(int(dim)), np.ones(int(dim)), names=names)
+
+    # ------------------------------------------------------------------ validation
+    def check(self, task: ArrayLike, *, what: str = "task") -> np.ndarray:
+        """Validate ``task`` and return it as a new float64 array of shape ``(d,)``.
+
+        Raises ``ValueError`` naming the offending value, its dimension and the bounds when the task
+        has the wrong shape, is not finite, or lies outside the bounds (beyond a relative tolerance
+        of 1e-9 of the box width; values within it are clipped onto the bounds).
+        """
+        try:
+            arr = np.array(task, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{what} must be numeric with shape ({self.dim},), got {task!r}") from exc
+        if arr.ndim == 0 and self.dim == 1:
+            arr = arr.reshape(1)
+        if arr.shape != (self.dim,):
+            raise ValueError(f"{what} must have shape ({self.dim},), got shape {arr.shape}")
+        finite = np.isfinite(arr)
+        if not finite.all():
+            i = int(np.flatnonzero(~finite)[0])
+            raise ValueError(
+                f"{what} must be finite; dimension {i} ({self.names[i]}) is {arr[i]!r}"
+            )
+        tol = _BOUNDS_RTOL * self._width
+        out = np.flatnonzero((arr < self.low - tol) | (arr > self.high + tol))
+        if out.size:
+            i = int(out[0])
+            raise ValueError(
+                f"{what} is outside the task space: dimension {i} ({self.names[i]}) is "
+                f"{arr[i]!r}, allowed [{self.low[i]!r}, {self.high[i]!r}]"
+            )
+        np.clip(arr, self.low, self.high, out=arr)
+        return arr
+
+    def contains(self, task: ArrayLike) -> bool:
+        """Whether ``task`` passes :meth:`check`."""
+        try:
+            self.check(task)
+        except ValueError:
+            return False
+        return True
+
+    # ------------------------------------------------------------------ mappings
+    def to_unit(self, task: ArrayLike) -> np.ndarray:
+        """Map tasks (shape ``(..., d)``, task units) to the unit cube, without validation."""
+        return (np.asarray(task, dtype=np.float64) - self.low) / self._width
+
+    def from_unit(self, unit: ArrayLike) -> np.ndarray:
+        """Map points of the unit cube (shape ``(..., d)``) to task units, clipped to the bounds."""
+        task = self.low + np.asarray(unit, dtype=np.float64) * self._width
+        return np.clip(task, self.low, self.high)
+
+    def sample_uniform(self, rng: np.random.Generator, size: int | None = None) -> np.ndarray:
+        """Uniform task(s): shape ``(d,)`` if ``size`` is None, else ``(size, d)``."""
+        shape = (self.dim,) if size is None else (int(size), self.dim)
+        return self.from_unit(rng.random(shape))
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict[str, Any]:
+        return {"low": self.low.tolist(), "high": self.high.tolist(), "names": list(self.names)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TaskSpace:
+        try:
+            return cls(data["low"], data["high"], names=data.get("names"))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"not a TaskSpace description: {data!r}") from exc
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, TaskSpace):
+            return NotImplemented
+        return (
+            np.array_equal(self.low, other.low)
+            and np.array_equal(self.high, other.high)
+            and self.names == other.names
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.low.tobytes(), self.high.tobytes(), self.names))
+
+    def __repr__(self) -> str:
+        return f"TaskSpace(low={self.low.tolist()}, high={self.high.tolist()}, names={list(self.names)})"
