@@ -26,8 +26,8 @@ class TaskSpace:
     Parameters
     ----------
     low, high:
-        Lower and upper bounds, array-like of shape ``(d,)`` (a scalar means ``d = 1``). They must be
-        finite and ``low < high`` in every dimension.
+        Lower and upper bounds, array-like of shape ``(d,)`` (a scalar means ``d = 1``).
+        They must be finite and ``low < high`` in every dimension.
     names:
         Optional names of the ``d`` parameters, used in error messages, plots and tables.
     """
@@ -94,7 +94,9 @@ class TaskSpace:
         try:
             arr = np.array(task, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{what} must be numeric with shape ({self.dim},), got {task!r}") from exc
+            raise ValueError(
+                f"{what} must be numeric with shape ({self.dim},), got {task!r}"
+            ) from exc
         if arr.ndim == 0 and self.dim == 1:
             arr = arr.reshape(1)
         if arr.shape != (self.dim,):
@@ -163,4 +165,5 @@ class TaskSpace:
         return hash((self.low.tobytes(), self.high.tobytes(), self.names))
 
     def __repr__(self) -> str:
-        return f"TaskSpace(low={self.low.tolist()}, high={self.high.tolist()}, names={list(self.names)})"
+        lo, hi, names = self.low.tolist(), self.high.tolist(), list(self.names)
+        return f"TaskSpace(low={lo}, high={hi}, names={names})"

@@ -1,0 +1,35 @@
+"""Curriculum teachers: :class:`RandomTeacher`, :class:`ALPGMM` and :class:`SPALP`.
+
+>>> from spalp import TaskSpace
+>>> from spalp.teachers import make
+>>> teacher = make("spalp", TaskSpace([0, 0], [3, 6]), reward_range=(-150, 350), seed=0)
+>>> task = teacher.sample()
+>>> teacher.update(task, reward=12.5)
+"""
+
+from spalp.teachers.alp_gmm import ALPGMM
+from spalp.teachers.base import STATE_FORMAT_VERSION, Teacher, TeacherStateError
+from spalp.teachers.random import RandomTeacher
+from spalp.teachers.registry import available, get_class, make, register
+from spalp.teachers.spalp import SPALP, solve_alpha, squash
+
+__all__ = [
+    "ALPGMM",
+    "SPALP",
+    "STATE_FORMAT_VERSION",
+    "RandomTeacher",
+    "Teacher",
+    "TeacherStateError",
+    "available",
+    "get_class",
+    "load",
+    "make",
+    "register",
+    "solve_alpha",
+    "squash",
+]
+
+
+def load(path):
+    """Rebuild any teacher from a state file written by ``Teacher.save``."""
+    return Teacher.load(path)

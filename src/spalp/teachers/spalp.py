@@ -1,0 +1,187 @@
+"""SPALP (Scheler, Niehues & Klink): ALP-GMM with self-paced squashing of the rewards.
+
+Rewards are normalised to [0, 1] from ``reward_range`` and shifted to [-1, 0]. At every fit, if the
+mean of the fit window's shifted rewards is below the bound ``r_b``, the squashing function
+
+    f_a(x) = -a (1 - exp(x / a))       (maps [-1, 0] into [-a, 0])
+
+is switched on with ``a`` (alpha) solving ``mean_i f_a(r_i) = r_b``, and the window's ALPs become
+``|f_a(r) - f_a(r_nn)|``; otherwise the squashing is off and SPALP is exactly ALP-GMM.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.optimize import brentq
+
+from spalp.tasks import TaskSpace
+from spalp.teachers.alp_gmm import ALPGMM
+from spalp.teachers.registry import register
+
+__all__ = ["SPALP", "solve_alpha", "squash"]
+
+#: Relative tolerance on alpha of the root finder.
+ALPHA_RTOL = 1e-10
+
+
+def squash(x: ArrayLike, alpha: float) -> np.ndarray:
+    """The SPALP squashing function ``f_a(x) = -a (1 - exp(x / a)) = a * expm1(x / a)``.
+
+    ``expm1`` keeps it accurate for tiny ``x / a``; ``alpha = inf`` is the identity (the limit).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if not alpha > 0:
+        raise ValueError(f"alpha must be > 0, got {alpha!r}")
+    if math.isinf(alpha):
+        return x.copy()
+    return alpha * np.expm1(x / alpha)
+
+
+def solve_alpha(
+    rewards: ArrayLike, reward_bound: float, *, rtol: float = ALPHA_RTOL
+) -> float | None:
+    """The alpha with ``mean(squash(rewards, alpha)) == reward_bound``; ``None`` if there is none.
+
+    ``rewards`` are shifted rewards in [-1, 0]. The mean squashed reward decreases monotonically in
+    alpha from 0 (alpha -> 0) to ``mean(rewards)`` (alpha -> inf), so a root exists exactly when
+    ``mean(rewards) < reward_bound < 0``; otherwise ``None`` is returned (regularisation off).
+    The root is bracketed analytically and found by Brent's method on ``log(alpha)``.
+    """
+    x = np.asarray(rewards, dtype=np.float64)
+    if x.ndim != 1 or x.size == 0:
+        raise ValueError(f"rewards must be a non-empty 1-D array, got shape {x.shape}")
+    if not -1.0 < reward_bound < 0.0:
+        raise ValueError(f"reward_bound must be in (-1, 0), got {reward_bound!r}")
+    mean = float(x.mean())
+    if mean >= reward_bound:
+        return None
+    # f_a >= -a, so the mean squashed reward is above r_b for a < -r_b: a lower bracket.
+    lo = -reward_bound / 2.0
+    # exp(y) <= 1 + y + y^2/2 for y <= 0 gives mean f_a <= mean + mean(x^2) / (2a) < r_b for
+    # a > mean(x^2) / (2 (r_b - mean)): twice that is an upper bracket (widened if round-off bites).
+    hi = max(float(np.mean(x * x)) / (reward_bound - mean), 2.0 * lo)
+
+    def g(log_a: float) -> float:
+        return float(np.mean(squash(x, math.exp(log_a)))) - reward_bound
+
+    log_lo, log_hi = math.log(lo), math.log(hi)
+    while g(log_hi) >= 0.0:
+        if log_hi > 690.0:  # mean is within round-off of r_b: the weakest squashing we can express
+            return math.exp(log_hi)
+        log_hi += 2.0
+    if g(log_lo) <= 0.0:  # cannot happen mathematically; guards round-off for r_b near 0
+        return lo
+    return math.exp(brentq(g, log_lo, log_hi, xtol=rtol, rtol=4 * np.finfo(float).eps, maxiter=500))
+
+
+@register("spalp", "self-paced-alp")
+class SPALP(ALPGMM):
+    """Self-Paced ALP teacher: ALP-GMM on squashed, normalised rewards.
+
+    Parameters
+    ----------
+    task_space: the task space.
+    reward_range: required ``(low, high)`` of the rewards; they are clipped (one warning, or an
+        error with ``out_of_range="error"``) and mapped to [0, 1], then shifted to [-1, 0].
+    reward_bound: the bound ``r_b`` in (-1, 0) (the paper used -0.1 to -0.9; default -0.4, its toy
+        value).
+    **kwargs: every :class:`~spalp.teachers.ALPGMM` option (fit rate, bootstrap, ...).
+
+    Attributes
+    ----------
+    alpha_: the alpha in force (``inf`` while the squashing is off).
+    regularized_: whether the squashing is on.
+    last_alpha_: the last alpha solved (kept while the squashing is off; ``nan`` before any).
+    fits_: one record per fit: episode, k, mean ALP, criterion, alpha, regularised, mean reward.
+    """
+
+    _param_names = (*ALPGMM._param_names, "reward_bound")
+    _FIT_KEYS = (*ALPGMM._FIT_KEYS, "alpha", "regularized", "mean_reward")
+
+    def __init__(
+        self,
+        task_space: TaskSpace,
+        *,
+        reward_range: tuple[float, float],
+        reward_bound: float = -0.4,
+        **kwargs: Any,
+    ):
+        if reward_range is None:
+            raise ValueError("SPALP needs reward_range=(low, high) to normalise rewards")
+        try:
+            rb = float(reward_bound)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"reward_bound must be a number in (-1, 0), got {reward_bound!r}"
+            ) from exc
+        if not -1.0 < rb < 0.0:
+            raise ValueError(
+                f"reward_bound must be in (-1, 0) (open interval), got {reward_bound!r}"
+            )
+        self.reward_bound = rb
+        super().__init__(task_space, reward_range=reward_range, **kwargs)
+
+    def _reset_state(self) -> None:
+        super()._reset_state()
+        self.alpha_ = math.inf
+        self.last_alpha_ = math.nan
+        self.regularized_ = False
+        self._window_mean = math.nan
+
+    @property
+    def is_regularized(self) -> bool:
+        return self.regularized_
+
+    def _before_fit(self) -> None:
+        shifted = self.window_rewards() - 1.0
+        self._window_mean = float(shifted.mean())
+        alpha = self._solve_alpha(shifted)
+        if alpha is None:
+            # Mean reward at or above the bound: plain ALP-GMM; alpha is not updated.
+            self.regularized_ = False
+            self.alpha_ = math.inf
+        else:
+            self.regularized_ = True
+            self.alpha_ = self.last_alpha_ = alpha
+
+    def _solve_alpha(self, shifted_rewards: np.ndarray) -> float | None:
+        """Extension point: the alpha for a fit window of shifted rewards (``None``: off)."""
+        return solve_alpha(shifted_rewards, self.reward_bound)
+
+    def _alp(self, rewards: np.ndarray, nn_rewards: np.ndarray) -> np.ndarray:
+        if not self.regularized_:
+            return np.abs(rewards - nn_rewards)
+        return np.abs(squash(rewards - 1.0, self.alpha_) - squash(nn_rewards - 1.0, self.alpha_))
+
+    def _fit_record(self, alps: np.ndarray) -> dict[str, float]:
+        rec = super()._fit_record(alps)
+        rec.update(
+            alpha=self.alpha_, regularized=float(self.regularized_), mean_reward=self._window_mean
+        )
+        return rec
+
+    def metrics(self) -> dict[str, float]:
+        out = super().metrics()
+        out.update(alpha=self.alpha_, regularized=float(self.regularized_))
+        return out
+
+    def _get_scalars(self) -> dict[str, Any]:
+        s = super()._get_scalars()
+        s.update(
+            alpha=self.alpha_,
+            last_alpha=self.last_alpha_,
+            regularized=self.regularized_,
+            window_mean=self._window_mean,
+        )
+        return s
+
+    def _set_scalars(self, s: dict[str, Any]) -> None:
+        self.alpha_ = float(s["alpha"])
+        self.last_alpha_ = float(s["last_alpha"])
+        self.regularized_ = bool(s["regularized"])
+        self._window_mean = float(s["window_mean"])
+        super()._set_scalars(s)
