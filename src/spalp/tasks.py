@@ -54,7 +54,7 @@ class TaskSpace:
             i = int(bad[0])
             raise ValueError(
                 f"TaskSpace needs low < high in every dimension; dimension {i} has "
-                f"low={low_arr[i]!r} >= high={high_arr[i]!r}"
+                f"low={float(low_arr[i])!r} >= high={float(high_arr[i])!r}"
             )
         if names is None:
             names_t = tuple(f"x{i}" for i in range(low_arr.size))
@@ -105,7 +105,7 @@ class TaskSpace:
         if not finite.all():
             i = int(np.flatnonzero(~finite)[0])
             raise ValueError(
-                f"{what} must be finite; dimension {i} ({self.names[i]}) is {arr[i]!r}"
+                f"{what} must be finite; dimension {i} ({self.names[i]}) is {float(arr[i])!r}"
             )
         tol = _BOUNDS_RTOL * self._width
         out = np.flatnonzero((arr < self.low - tol) | (arr > self.high + tol))
@@ -113,7 +113,7 @@ class TaskSpace:
             i = int(out[0])
             raise ValueError(
                 f"{what} is outside the task space: dimension {i} ({self.names[i]}) is "
-                f"{arr[i]!r}, allowed [{self.low[i]!r}, {self.high[i]!r}]"
+                f"{float(arr[i])!r}, allowed [{float(self.low[i])!r}, {float(self.high[i])!r}]"
             )
         np.clip(arr, self.low, self.high, out=arr)
         return arr
