@@ -1,0 +1,1 @@
+"""Experiments: runs, sweeps, the paper's tables and figures."""
