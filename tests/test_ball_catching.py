@@ -188,6 +188,7 @@ def test_same_seed_same_episode() -> None:
 
 def test_context_is_applied() -> None:
     env = BallCatchingEnv(observe_task=True)
+    assert env.task_space == bc.TASK_SPACE and env.task is None
     task = np.array([0.3 * np.pi, 0.7, 3.1])
     obs, info = env.reset(seed=1, options={"task": task})
     np.testing.assert_array_equal(info["task"], task)

@@ -239,6 +239,11 @@ class BallCatchingEnv(gymnasium.Env):
 
     # ------------------------------------------------------------------ tasks
     @property
+    def task_space(self) -> TaskSpace:
+        """The context bounds, :data:`TASK_SPACE`."""
+        return TASK_SPACE
+
+    @property
     def task(self) -> np.ndarray | None:
         """The task used at the next reset (None: sampled from mu(c)); a copy."""
         return None if self._task is None else self._task.copy()
