@@ -256,6 +256,12 @@ class Teacher(ABC):
             raise TeacherStateError(
                 f"teacher state file {path} is corrupt or truncated: {exc}"
             ) from exc
+        # np.load hands back raw bytes for zip members that are not .npy arrays.
+        not_arrays = sorted(k for k, v in arrays.items() if not isinstance(v, np.ndarray))
+        if not_arrays:
+            raise TeacherStateError(
+                f"teacher state file {path} is corrupt: members {not_arrays} are not arrays"
+            )
         if _META_KEY not in arrays:
             raise TeacherStateError(f"{path} is not a spalp teacher state (no metadata)")
         try:
