@@ -101,6 +101,25 @@ def test_ball_only_ends_on_the_ground() -> None:
     assert steps < 200
 
 
+def test_contacts_are_checked_after_every_substep() -> None:
+    env = BallCatchingEnv(ball_only=True, task=[1.0, 0.9, 3.0])
+    for seed in range(3):
+        _, info, _ = run_episode(env, seed=seed)
+        assert info["contact"] == "ground"
+        # The episode stopped at the first substep in contact: the ball is at most one 2 ms
+        # substep's travel into the ground.
+        z, vz = env.ball_position()[2], env.ball_velocity()[2]
+        assert 0.02 - abs(vz) * 0.002 - 1e-9 <= z <= 0.02
+
+
+def test_hitting_the_arm_is_a_failure() -> None:
+    env = BallCatchingEnv(task=[0.912, 0.673, 1.0])  # p* on the middle of the resting forearm
+    for seed in range(3):
+        total, info, steps = run_episode(env, seed=seed)
+        assert info["contact"] == "forearm" and info["is_success"] is False
+        assert total == pytest.approx(0.275 * steps)  # no catch bonus
+
+
 def test_holding_still_catch_rates() -> None:
     env = BallCatchingEnv()
     rates = {}
