@@ -183,6 +183,8 @@ def test_env_truncates_itself() -> None:
     assert flags == [(False, False), (False, False), (False, True)]
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(5))
+    with pytest.raises(RuntimeError, match="reset"):
+        BallCatchingEnv().step(np.zeros(5))
 
 
 def test_same_seed_same_episode() -> None:

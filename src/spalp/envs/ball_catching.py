@@ -233,7 +233,7 @@ class BallCatchingEnv(gymnasium.Env):
         self._task: np.ndarray | None = None if task is None else TASK_SPACE.check(task)
         self._episode_task = np.array(TARGET_MEAN)
         self._steps = 0
-        self._done = False
+        self._done = True  # no episode before the first reset
         self._renderer: Any = None
         self._camera: Any = None
 
@@ -288,7 +288,7 @@ class BallCatchingEnv(gymnasium.Env):
 
     def step(self, action: ArrayLike) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
-            raise RuntimeError("step() called on a finished episode; call reset() first")
+            raise RuntimeError("step() called before reset() or on a finished episode; reset first")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (N_JOINTS,) or not np.all(np.isfinite(a)):
             raise ValueError(
