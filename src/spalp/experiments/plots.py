@@ -402,6 +402,14 @@ def plot_alpha(run_dir: PathLike, out_png: PathLike) -> Path:
                   label="alpha (squashing on)")
         ax_a.plot(ep[on], alpha[on], "o", color="tab:blue", ms=2.5)
         ax_a.set_yscale("log")
+        from matplotlib.ticker import FuncFormatter, NullFormatter
+
+        # Plain numbers (0.45, 2, 100) instead of 4.5x10^-1; minor labels only within a decade.
+        plain = FuncFormatter(lambda v, _pos: f"{v:.3g}")
+        ax_a.yaxis.set_major_formatter(plain)
+        a_on = alpha[on]
+        narrow = float(a_on.max()) < 10.0 * float(a_on.min())
+        ax_a.yaxis.set_minor_formatter(plain if narrow else NullFormatter())
         ax_a.set_ylabel("alpha (log scale; unitless)")
     else:
         ax_a.text(0.5, 0.5, "squashing never switched on:\nalpha = inf at every fit",
