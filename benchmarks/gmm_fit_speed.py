@@ -22,12 +22,12 @@ import warnings
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-from sklearn.exceptions import ConvergenceWarning  # noqa: E402
-from sklearn.mixture import GaussianMixture  # noqa: E402
-from threadpoolctl import threadpool_limits  # noqa: E402
+import numpy as np
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+from threadpoolctl import threadpool_limits
 
-from spalp.teachers._em import fit_gmm_candidates  # noqa: E402
+from spalp.teachers._em import fit_gmm_candidates
 
 KS = range(2, 11)
 KINDS = ("uniform", "clustered", "zeros")
@@ -117,7 +117,7 @@ def main() -> None:
           f"(kinds cycle through {', '.join(KINDS)})")
     for d in (2, 3):
         agree = agree_sk = 0
-        gaps = []
+        gaps, gaps_sk = [], []
         for i in range(args.datasets):
             rng = np.random.default_rng([d, i])
             X = alp_like_data(rng, args.n, d, KINDS[i % len(KINDS)])
@@ -127,11 +127,13 @@ def main() -> None:
             agree += best_k(ll_ours, d + 1) == best_k(ll_sk, d + 1)
             agree_sk += best_k(ll_sk2, d + 1) == best_k(ll_sk, d + 1)
             gaps += [abs(a - b) / abs(b) for a, b in zip(ll_ours, ll_sk, strict=True)]
-        gaps_arr = np.asarray(gaps)
-        print(f"D = {d + 1}: ours vs scikit-learn {agree}/{args.datasets} | "
-              f"scikit-learn seed s vs seed s+10000 {agree_sk}/{args.datasets} | "
-              f"candidate logL rel. gap median {np.median(gaps_arr):.2%}, "
-              f"within 1 %: {np.mean(gaps_arr <= 0.01):.0%}")
+            gaps_sk += [abs(a - b) / abs(b) for a, b in zip(ll_sk2, ll_sk, strict=True)]
+        g, g_sk = np.asarray(gaps), np.asarray(gaps_sk)
+        print(f"D = {d + 1}: same lowest-AIC k: ours vs scikit-learn {agree}/{args.datasets}, "
+              f"scikit-learn seed s vs s+10000 {agree_sk}/{args.datasets}")
+        print(f"       candidate logL rel. gap to scikit-learn: ours median {np.median(g):.2%} "
+              f"({np.mean(g <= 0.01):.0%} within 1 %), scikit-learn other seed median "
+              f"{np.median(g_sk):.2%} ({np.mean(g_sk <= 0.01):.0%} within 1 %)")
 
 
 if __name__ == "__main__":

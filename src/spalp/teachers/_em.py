@@ -3,9 +3,12 @@
 ALP-GMM fits full-covariance Gaussian mixtures with k = 2..10 components to ~250 rows of
 ``[task..., ALP]`` and keeps the one with the lowest information criterion. Doing that with nine
 separate scikit-learn ``GaussianMixture`` objects costs ~0.1 s per refit, mostly Python overhead
-on tiny arrays. Here all candidates are fitted *together*: their components are stacked into
-padded ``(C, K)`` arrays (C candidates, K = largest k, unused slots masked out), so each k-means
-or EM iteration is a handful of vectorised numpy calls whatever the number of candidates.
+on tiny arrays. Here all candidates are fitted *together*, so each k-means or EM iteration is a
+handful of vectorised numpy calls whatever the number of candidates: k-means keeps its centres in
+a padded ``(C, K, D)`` array (C candidates, K = largest k, unused slots at infinite distance);
+EM stacks the components of the still-running candidates flat and evaluates all densities, and
+all count / first / second moments, with one matrix product each against the row features
+``[1, x, vec(x x^T)]`` (rows centred on their mean first so no precision is lost).
 
 The semantics follow ``sklearn.mixture.GaussianMixture(covariance_type="full", n_init=1,
 init_params="kmeans")``:
@@ -30,13 +33,14 @@ so individual fits may land in other local optima than scikit-learn's with the s
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 __all__ = ["GMMFit", "fit_gmm_candidates"]
 
@@ -120,12 +124,6 @@ def _check_inputs(
     return X, ks_list
 
 
-def _sq_dists(X: np.ndarray, centers: np.ndarray) -> np.ndarray:
-    """Squared Euclidean distances ``(..., m, n)`` from ``centers (..., m, D)`` to ``X (n, D)``."""
-    diff = X - centers[..., :, None, :]
-    return np.einsum("...nd,...nd->...n", diff, diff)
-
-
 def _kmeans_pp(X: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
     """Greedy k-means++ seeding: ``(k, D)`` centres chosen among the rows of X."""
     n = X.shape[0]
@@ -133,7 +131,7 @@ def _kmeans_pp(X: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
     centers = np.empty((k, X.shape[1]))
     first = int(rng.integers(n))
     centers[0] = X[first]
-    closest = _sq_dists(X, X[first][None])[0]
+    closest = ((X - X[first]) ** 2).sum(axis=1)
     potential = closest.sum()
     for c in range(1, k):
         # Sample candidates with probability proportional to the squared distance to the nearest
@@ -141,7 +139,7 @@ def _kmeans_pp(X: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
         cumulative = np.cumsum(closest)
         draws = rng.random(n_trials) * potential
         cand = np.minimum(np.searchsorted(cumulative, draws), n - 1)
-        cand_dists = np.minimum(closest, _sq_dists(X, X[cand]))
+        cand_dists = np.minimum(closest, ((X[None] - X[cand][:, None]) ** 2).sum(axis=2))
         cand_pot = cand_dists.sum(axis=1)
         best = int(np.argmin(cand_pot))
         centers[c] = X[cand[best]]
@@ -150,48 +148,64 @@ def _kmeans_pp(X: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
     return centers
 
 
-def _kmeans_labels(X: np.ndarray, ks: list[int], rngs: list[np.random.Generator]) -> np.ndarray:
-    """Batched Lloyd k-means for all candidates; returns ``(C, n)`` hard labels."""
+def _kmeans_labels(X: np.ndarray, initial_centers: list[np.ndarray]) -> np.ndarray:
+    """Batched Lloyd k-means from ``(k_c, D)`` initial centres per candidate.
+
+    Returns ``(n, C)`` hard labels in ``[0, k_c)``. Centres live in a padded ``(C, K, D)``
+    array whose padded slots get infinite distance.
+    """
     n, d = X.shape
+    ks = [len(c) for c in initial_centers]
     n_cand, k_max = len(ks), max(ks)
     valid = np.arange(k_max)[None, :] < np.asarray(ks)[:, None]  # (C, K)
     centers = np.zeros((n_cand, k_max, d))
-    for c, (k, rng) in enumerate(zip(ks, rngs, strict=True)):
-        centers[c, :k] = _kmeans_pp(X, k, rng)
+    for c, init in enumerate(initial_centers):
+        centers[c, : len(init)] = init
     tol = _KMEANS_REL_TOL * float(np.mean(np.var(X, axis=0)))
-    labels = np.full((n_cand, n), -1, dtype=np.intp)
-    active = np.arange(n_cand)
+    labels = np.full((n, n_cand), -1, dtype=np.intp)
+    active = np.ones(n_cand, dtype=bool)
     strict = np.zeros(n_cand, dtype=bool)
-    comp = np.arange(k_max)
+    offset = np.arange(n_cand) * k_max
+    pad_dist = np.where(valid, 0.0, np.inf).ravel()
     for _ in range(_KMEANS_MAX_ITER):
-        if active.size == 0:
+        if not active.any():
             break
-        cen = centers[active]
-        dist = _sq_dists(X, cen)  # (A, K, n)
-        dist[~valid[active]] = np.inf
-        new_labels = np.argmin(dist, axis=1)  # (A, n)
-        onehot = (new_labels[:, None, :] == comp[None, :, None]).astype(np.float64)
-        counts = onehot.sum(axis=2)  # (A, K)
-        sums = onehot @ X  # (A, K, D)
-        new_cen = cen.copy()
+        new_labels = _nearest(X, centers, pad_dist)
+        flat = (new_labels + offset).ravel()
+        counts = np.bincount(flat, minlength=n_cand * k_max).reshape(n_cand, k_max)
+        sums = np.stack(
+            [np.bincount(flat, weights=np.repeat(X[:, j], n_cand), minlength=n_cand * k_max)
+             for j in range(d)],
+            axis=-1,
+        ).reshape(n_cand, k_max, d)
+        new_centers = centers.copy()
         filled = counts > 0
-        new_cen[filled] = sums[filled] / counts[filled][:, None]
-        empty = valid[active] & ~filled
-        for a in np.flatnonzero(empty.any(axis=1)):
-            _relocate_empty(X, new_labels[a], cen[a], new_cen[a], counts[a], sums[a], empty[a])
-        shift = ((new_cen - cen) ** 2).sum(axis=(1, 2))
-        same = np.all(new_labels == labels[active], axis=1)
-        centers[active] = new_cen
-        labels[active] = new_labels
-        strict[active] = same
-        active = active[~(same | (shift <= tol))]
+        new_centers[filled] = sums[filled] / counts[filled][:, None]
+        empty = valid & ~filled
+        for c in np.flatnonzero(empty.any(axis=1) & active):
+            _relocate_empty(X, new_labels[:, c], centers[c], new_centers[c], counts[c], sums[c],
+                            empty[c])
+        shift = ((new_centers - centers) ** 2).sum(axis=(1, 2))
+        same = np.all(new_labels == labels, axis=0)
+        # Candidates that already stopped keep their centres and labels.
+        centers[active] = new_centers[active]
+        labels[:, active] = new_labels[:, active]
+        strict[active] = same[active]
+        active &= ~(same | (shift <= tol))
     # Where Lloyd stopped on the centre shift (or the iteration cap), label with the final centres.
-    redo = np.flatnonzero(~strict)
-    if redo.size:
-        dist = _sq_dists(X, centers[redo])
-        dist[~valid[redo]] = np.inf
-        labels[redo] = np.argmin(dist, axis=1)
+    redo = ~strict
+    if redo.any():
+        labels[:, redo] = _nearest(X, centers, pad_dist)[:, redo]
     return labels
+
+
+def _nearest(X: np.ndarray, centers: np.ndarray, pad_dist: np.ndarray) -> np.ndarray:
+    """Index ``(n, C)`` of the nearest centre of each candidate; centers ``(C, K, D)``."""
+    n_cand, k_max, d = centers.shape
+    flat = centers.reshape(-1, d)
+    # ||x - c||^2 without the ||x||^2 term, which does not change the argmin.
+    dist = (flat * flat).sum(axis=1) + pad_dist - 2.0 * (X @ flat.T)
+    return np.argmin(dist.reshape(-1, n_cand, k_max), axis=2)
 
 
 def _relocate_empty(
@@ -218,69 +232,88 @@ def _relocate_empty(
             new_centers[owner] = sums[owner] / counts[owner]
 
 
-def _precision_cholesky(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Upper factors ``P`` (``P @ P.T = inv(cov)``) and ``log det P``, stacked ``(..., D, D)``."""
-    try:
-        chol = np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError as err:
-        raise ValueError(
-            "a component covariance is not positive definite; the data are degenerate for "
-            "these k and reg_covar, increase reg_covar (> 0) or use fewer components"
-        ) from err
-    d = cov.shape[-1]
-    inv_chol = np.linalg.solve(chol, np.broadcast_to(np.eye(d), cov.shape))
-    prec_chol = np.swapaxes(inv_chol, -1, -2)
-    log_det = np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1)
-    return prec_chol, -log_det
+class _Components:
+    """Parameters of the components of a set of candidates, stacked flat (M components).
+
+    The components of each candidate are contiguous; ``sizes`` gives their numbers (one per
+    candidate) and ``starts`` the first index of each block. Densities are evaluated through
+    one matrix product with the features ``F = [1, x, vec(x x^T)]`` of the rows.
+    """
+
+    def __init__(
+        self,
+        sizes: np.ndarray,
+        weights: np.ndarray,
+        means: np.ndarray,
+        cov: np.ndarray,
+    ) -> None:
+        self.sizes = sizes
+        self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        self.weights = weights  # (M,)
+        self.means = means  # (M, D)
+        self.cov = cov  # (M, D, D)
+        try:
+            chol = np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError as err:
+            raise ValueError(
+                "a component covariance is not positive definite; the data are degenerate for "
+                "these k and reg_covar, increase reg_covar (> 0) or use fewer components"
+            ) from err
+        inv_chol = np.linalg.inv(chol)
+        self.precision = np.swapaxes(inv_chol, -1, -2) @ inv_chol  # (M, D, D)
+        # log N(x) = const + log_det_half - maha / 2, log_det_half = log det(cov)^(-1/2)
+        self.log_det_half = -np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1)
+
+    def log_prob(self, F: np.ndarray) -> np.ndarray:
+        """``(n, M)`` log of weight times density of every row under every component."""
+        d = self.means.shape[1]
+        prec_mean = np.einsum("mij,mj->mi", self.precision, self.means)
+        # maha = x' P x - 2 x' P mu + mu' P mu, as coefficients of the features F.
+        coef = np.concatenate(
+            [
+                np.einsum("mi,mi->m", self.means, prec_mean)[:, None],
+                -2.0 * prec_mean,
+                self.precision.reshape(-1, d * d),
+            ],
+            axis=1,
+        )
+        maha = F @ coef.T
+        const = self.log_det_half + np.log(self.weights) - 0.5 * d * _LOG_2PI
+        return const - 0.5 * maha
+
+    def e_step(self, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-row log-likelihoods ``(n, C)`` and responsibilities ``(n, M)``."""
+        log_prob = self.log_prob(F)
+        top = np.maximum.reduceat(log_prob, self.starts, axis=1)
+        shifted = np.exp(log_prob - np.repeat(top, self.sizes, axis=1))
+        total = np.add.reduceat(shifted, self.starts, axis=1)
+        resp = shifted / np.repeat(total, self.sizes, axis=1)
+        return np.log(total) + top, resp
 
 
 def _m_step(
-    X: np.ndarray, resp: np.ndarray, valid: np.ndarray, reg_covar: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Weights ``(A, K)``, means ``(A, K, D)`` and covariances ``(A, K, D, D)`` from resp.
-
-    ``resp`` is ``(A, K, n)``.
-
-    Masked (padded) slots get zero weight, zero mean and identity covariance.
-    """
-    d = X.shape[1]
-    nk = resp.sum(axis=2) + _COUNT_EPS
-    means = (resp @ X) / nk[..., None]
-    diff = X - means[..., None, :]  # (A, K, n, D)
-    cov = np.swapaxes(resp[..., None] * diff, -1, -2) @ diff / nk[..., None, None]
-    diag = np.arange(d)
-    cov[..., diag, diag] += reg_covar
-    nk = np.where(valid, nk, 0.0)
-    weights = nk / nk.sum(axis=1, keepdims=True)
-    cov[~valid] = np.eye(d)
-    means[~valid] = 0.0
-    return weights, means, cov
-
-
-def _e_step(
-    X: np.ndarray,
-    log_weights: np.ndarray,
-    means: np.ndarray,
-    prec_chol: np.ndarray,
-    log_det: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-row log-likelihoods ``(A, n)`` and log responsibilities ``(A, K, n)``.
-
-    Masked slots must carry ``log_weights = -inf``.
-    """
-    d = X.shape[1]
-    y = X @ prec_chol - (means[..., None, :] @ prec_chol)  # (A, K, n, D)
-    maha = np.einsum("aknd,aknd->akn", y, y)
-    log_prob = (-0.5 * (d * _LOG_2PI + maha) + log_det[..., None]) + log_weights[..., None]
-    top = log_prob.max(axis=1, keepdims=True)  # finite: every candidate has a live slot
-    log_norm = np.log(np.exp(log_prob - top).sum(axis=1)) + top[:, 0, :]
-    return log_norm, log_prob - log_norm[:, None, :]
-
-
-def _log_weights(weights: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    out = np.full(weights.shape, -np.inf)
-    out[valid] = np.log(weights[valid])
-    return out
+    F: np.ndarray, d: int, resp: np.ndarray, sizes: np.ndarray, reg_covar: float
+) -> _Components:
+    """M-step from features ``F (n, 1 + D + D*D)`` and responsibilities ``(n, M)``."""
+    moments = resp.T @ F  # (M, 1 + D + D*D): counts, first and second moments
+    nk = moments[:, 0] + _COUNT_EPS
+    means = moments[:, 1 : 1 + d] / nk[:, None]
+    second = moments[:, 1 + d :].reshape(-1, d, d) / nk[:, None, None]
+    cov = second - means[:, :, None] * means[:, None, :]
+    idx = np.arange(d)
+    cov[:, idx, idx] += reg_covar
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    weights = nk / np.repeat(np.add.reduceat(nk, starts), sizes)
+    try:
+        return _Components(sizes, weights, means, cov)
+    except ValueError:
+        # E[xx'] - mu mu' can lose positive definiteness to rounding when reg_covar is ~0 or the
+        # data are far from order 1; the centred two-pass formula cannot, so redo it that way.
+        X = F[:, 1 : 1 + d]
+        diff = X - means[:, None, :]  # (M, n, D)
+        cov = np.swapaxes(resp.T[:, :, None] * diff, 1, 2) @ diff / nk[:, None, None]
+        cov[:, idx, idx] += reg_covar
+        return _Components(sizes, weights, means, cov)
 
 
 def fit_gmm_candidates(
@@ -318,66 +351,101 @@ def fit_gmm_candidates(
     ks_kept = [k for k in ks_list if k <= n]
     if not ks_kept:
         return []
-    root = np.random.default_rng(seed).bit_generator.seed_seq
-    rngs = [
-        np.random.default_rng(
-            np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, k))
-        )
-        for k in ks_kept
-    ]
     # Tiny matrices: BLAS threads only add synchronisation overhead.
-    with threadpool_limits(1):
-        return _fit(X, ks_kept, rngs, max_iter, float(tol), float(reg_covar))
+    with _blas_controller().limit(limits=1):
+        init = [_kmeans_pp(X, k, rng) for k, rng in zip(ks_kept, _candidate_rngs(seed, ks_kept),
+                                                          strict=True)]
+        return _fit(X, init, max_iter, float(tol), float(reg_covar))
+
+
+@functools.cache
+def _blas_controller() -> ThreadpoolController:
+    # Scanning the loaded libraries costs ~1 ms, as much as a tenth of a whole fit: do it once.
+    # numpy's BLAS is loaded with numpy, so the libraries that matter here are all found.
+    return ThreadpoolController()
+
+
+def _candidate_rngs(seed: int, ks: list[int]) -> list[np.random.Generator]:
+    """One generator per k: child ``(k,)`` of ``np.random.default_rng(seed)``'s seed sequence."""
+    root = np.random.default_rng(seed).bit_generator.seed_seq
+    return [
+        np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(k,)))
+        for k in ks
+    ]
+
+
+def _features(X: np.ndarray) -> np.ndarray:
+    """``(n, 1 + D + D*D)`` features ``[1, x, vec(x x^T)]`` of the rows."""
+    n, d = X.shape
+    outer = (X[:, :, None] * X[:, None, :]).reshape(n, d * d)
+    return np.concatenate([np.ones((n, 1)), X, outer], axis=1)
 
 
 def _fit(
     X: np.ndarray,
-    ks: list[int],
-    rngs: list[np.random.Generator],
+    initial_centers: list[np.ndarray],
     max_iter: int,
     tol: float,
     reg_covar: float,
 ) -> list[GMMFit]:
-    n_cand, k_max = len(ks), max(ks)
-    valid = np.arange(k_max)[None, :] < np.asarray(ks)[:, None]  # (C, K)
+    """EM for all candidates from k-means started at ``initial_centers`` (one ``(k, D)`` each)."""
+    n, d = X.shape
+    ks = [len(c) for c in initial_centers]
+    n_cand = len(ks)
+    # Centring loses no precision in the distance and second-moment formulas to large offsets.
+    centre = X.mean(axis=0)
+    X = X - centre
+    labels = _kmeans_labels(X, [c - centre for c in initial_centers])  # (n, C)
+    F = _features(X)
+    sizes = np.asarray(ks, dtype=np.intp)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    resp = np.zeros((n, int(sizes.sum())))
+    resp[np.arange(n)[:, None], labels + starts] = 1.0
+    comps = _m_step(F, d, resp, sizes, reg_covar)
 
-    labels = _kmeans_labels(X, ks, rngs)
-    resp = (labels[:, None, :] == np.arange(k_max)[None, :, None]).astype(np.float64)
-    weights, means, cov = _m_step(X, resp, valid, reg_covar)
-    prec_chol, log_det = _precision_cholesky(cov)
-
+    # Final per-candidate state, filled in as candidates stop.
+    done_comps: list[_Components | None] = [None] * n_cand
     n_iter = np.zeros(n_cand, dtype=np.intp)
     converged = np.zeros(n_cand, dtype=bool)
+    active = np.arange(n_cand)  # candidate ids in comps, in order
     lower = np.full(n_cand, -np.inf)
-    active = np.arange(n_cand)
     for it in range(1, max_iter + 1):
-        va = valid[active]
         # The E-step's per-row log-likelihoods average to the bound of the *current* parameters.
-        log_norm, log_resp = _e_step(
-            X, _log_weights(weights[active], va), means[active], prec_chol[active],
-            log_det[active],
-        )
-        w_a, m_a, c_a = _m_step(X, np.exp(log_resp), va, reg_covar)
-        p_a, ld_a = _precision_cholesky(c_a)
-        weights[active], means[active], cov[active] = w_a, m_a, c_a
-        prec_chol[active], log_det[active] = p_a, ld_a
-        bound = log_norm.mean(axis=1)
-        done = np.abs(bound - lower[active]) < tol
+        log_norm, resp = comps.e_step(F)
+        comps = _m_step(F, d, resp, comps.sizes, reg_covar)
+        bound = log_norm.mean(axis=0)
+        stop = np.abs(bound - lower[active]) < tol
         lower[active] = bound
         n_iter[active] = it
-        converged[active[done]] = True
-        active = active[~done]
-        if active.size == 0:
-            break
+        converged[active[stop]] = True
+        if it == max_iter:
+            stop[:] = True
+        if stop.any():
+            for j in np.flatnonzero(stop):
+                done_comps[active[j]] = _subset(comps, np.array([j]))
+            keep = np.flatnonzero(~stop)
+            if keep.size == 0:
+                break
+            comps = _subset(comps, keep)
+            active = active[keep]
 
-    log_norm, _ = _e_step(X, _log_weights(weights, valid), means, prec_chol, log_det)
-    total = log_norm.sum(axis=1)
     fits = []
     for c, k in enumerate(ks):
-        arrays = [weights[c, :k].copy(), means[c, :k].copy(), cov[c, :k].copy()]
+        final = done_comps[c]
+        assert final is not None
+        log_norm, _ = final.e_step(F)
+        arrays = [final.weights.copy(), final.means + centre, final.cov.copy()]
         for a in arrays:
             a.flags.writeable = False
         fits.append(
-            GMMFit(k, *arrays, float(total[c]), int(n_iter[c]), bool(converged[c]))
+            GMMFit(k, *arrays, float(log_norm.sum()), int(n_iter[c]), bool(converged[c]))
         )
     return fits
+
+
+def _subset(comps: _Components, keep: np.ndarray) -> _Components:
+    """The components of the candidates at positions ``keep`` of ``comps``."""
+    idx = np.concatenate([np.arange(comps.starts[j], comps.starts[j] + comps.sizes[j])
+                          for j in keep])
+    # Refactoring the covariances again is deterministic, so the copies are bit-identical.
+    return _Components(comps.sizes[keep], comps.weights[idx], comps.means[idx], comps.cov[idx])
