@@ -112,11 +112,16 @@ class HypercubeEnv:
     sigmoid_steps:
         Sigmoid growth only: number ``S`` of learnable samples after which the competence reaches
         ``cap``. The competence after ``c`` samples is ``cap * (g(c) - g(0)) / (g(S) - g(0))`` for
-        ``c <= S`` (``cap`` beyond), with ``g(c) = 1 / (1 + exp(-k * (c / S - m)))``.
+        ``c <= S`` (``cap`` beyond), with ``g(c) = 1 / (1 + exp(-k * (c / S - m)))``. Default 112:
+        with the default shape the competence first reaches 75 at the 57th sample (76th for
+        linear growth), calibrated on the paper's random rows (``docs/toy.md``).
     sigmoid_midpoint:
         ``m``, the midpoint of the logistic as a fraction of ``sigmoid_steps``, in ``(0, 1)``.
+        Default 0.3 (steepest growth after about 34 samples).
     sigmoid_steepness:
         ``k`` (> 0), the dimensionless steepness of the logistic (per ``sigmoid_steps`` samples).
+        Default 6: the growth per sample starts at about half its peak, the flattest curve that
+        is still clearly S-shaped (see ``docs/toy.md``).
     transfer_neighbours:
         Which neighbours are averaged, one of :data:`TRANSFER_NEIGHBOURS`.
     transfer_unsampled:
@@ -144,9 +149,9 @@ class HypercubeEnv:
         threshold: float = 75.0,
         cap: float = 100.0,
         task_dims: int | None = None,
-        sigmoid_steps: float = 80.0,
-        sigmoid_midpoint: float = 0.5,
-        sigmoid_steepness: float = 8.0,
+        sigmoid_steps: float = 112.0,
+        sigmoid_midpoint: float = 0.3,
+        sigmoid_steepness: float = 6.0,
         transfer_neighbours: str = "face",
         transfer_unsampled: str = "zero",
         seed: int | None = None,
