@@ -1,0 +1,263 @@
+"""One central teacher for Stable-Baselines3 vectorised environments.
+
+:class:`CurriculumVecEnv` is a public ``VecEnvWrapper`` around a ``DummyVecEnv`` or
+``SubprocVecEnv`` whose workers are wrapped in :class:`spalp.rl.wrappers.TaskQueueWrapper`. The
+teacher stays in the main process; workers only ever receive tasks, through ``set_options`` (first
+reset) and ``env_method("queue_task", ...)`` (every later episode).
+
+How an episode is paired with its task
+--------------------------------------
+SB3's vec envs reset a worker *inside* ``step`` when its episode ends, without options, so the task
+of episode ``k + 1`` of worker ``i`` has to be in the worker before episode ``k`` ends. Hence:
+
+1. ``reset()`` draws two tasks per worker: one for the episode starting now (passed as the reset
+   option) and one queued for the worker's next episode.
+2. When worker ``i``'s episode ends, the terminal step's ``info["task"]`` (reported by the env
+   itself, the authority) must equal the task this wrapper recorded for that worker, or
+   ``RuntimeError`` is raised. The teacher then gets ``update(task, return, success=...)`` exactly
+   once, with the float64 return summed in the worker. Episodes ending in the same step are reported
+   in worker order.
+3. The worker has already started its queued task; a fresh task is drawn and queued for the
+   episode after it.
+
+The lag: each worker's next task is drawn one episode ahead, so a task is chosen before the teacher
+has seen the outcome of the episode running on that worker (and of those running on the others).
+With ``n_envs`` workers the teacher's samples are at most ``2 * n_envs - 1`` episodes behind its
+updates, instead of ``0`` with a single unvectorised env.
+
+Resuming
+--------
+:meth:`CurriculumVecEnv.state_dict` returns the tasks in flight (current and queued per worker);
+:meth:`CurriculumVecEnv.load_state_dict` makes the next ``reset()`` restart the interrupted episodes
+on those tasks and requeue the queued ones *without drawing from the teacher*, so a restored teacher
+continues with exactly the draws it would have made in the uninterrupted run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
+
+from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper
+
+__all__ = ["CurriculumVecEnv", "make_curriculum_vec_env"]
+
+VEC_ENV_KINDS = ("dummy", "subproc")
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=0, atol=_ECHO_ATOL))
+
+
+class CurriculumVecEnv(VecEnvWrapper):
+    """Share one teacher among the workers of an SB3 ``VecEnv`` (see the module docstring).
+
+    Parameters
+    ----------
+    venv:
+        A ``VecEnv`` whose every worker env is wrapped in :class:`TaskQueueWrapper`
+        (:func:`make_curriculum_vec_env` builds one).
+    teacher:
+        A :class:`spalp.teachers.Teacher`; its ``task_space`` validates every task.
+
+    Attributes
+    ----------
+    n_reported_:
+        Number of episodes reported to the teacher so far.
+    last_task_:
+        Task of the last episode reported (``None`` before the first).
+    """
+
+    def __init__(self, venv: VecEnv, teacher: Any):
+        super().__init__(venv)
+        wrapped = venv.env_is_wrapped(TaskQueueWrapper)
+        if not all(wrapped):
+            missing = [i for i, w in enumerate(wrapped) if not w]
+            raise ValueError(
+                f"CurriculumVecEnv needs every worker env wrapped in TaskQueueWrapper; workers "
+                f"{missing} are not (use spalp.rl.vec.make_curriculum_vec_env)"
+            )
+        self.teacher = teacher
+        n = self.num_envs
+        self._current: list[np.ndarray | None] = [None] * n
+        self._queued: list[np.ndarray | None] = [None] * n
+        self._restore: dict[str, list[np.ndarray]] | None = None
+        self.n_reported_ = 0
+        self.last_task_: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ helpers
+    def _draw(self) -> np.ndarray:
+        return self.teacher.task_space.check(self.teacher.sample(), what="teacher task")
+
+    def _queue(self, i: int, task: np.ndarray) -> None:
+        self.venv.env_method("queue_task", task, indices=[i])
+        self._queued[i] = task
+
+    # ------------------------------------------------------------------ VecEnv API
+    def reset(self) -> Any:
+        n = self.num_envs
+        if self._restore is not None:
+            current, queued = self._restore["current"], self._restore["queued"]
+            self._restore = None
+        else:
+            current = [self._draw() for _ in range(n)]
+            queued = [self._draw() for _ in range(n)]
+        self.venv.set_options([{"task": t} for t in current])
+        obs = self.venv.reset()
+        self.reset_infos = list(self.venv.reset_infos)
+        for i in range(n):
+            self._check(self.reset_infos[i], current[i], i, "reset")
+            self._current[i] = current[i]
+            self._queue(i, queued[i])
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(actions)
+
+    def step_wait(self) -> Any:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.reset_infos = list(self.venv.reset_infos)
+        for i in np.flatnonzero(dones):
+            i = int(i)
+            info = infos[i]
+            expected = self._current[i]
+            if expected is None:
+                raise RuntimeError("CurriculumVecEnv.step_wait called before reset")
+            if "task" not in info:
+                raise ValueError(
+                    f"worker {i}'s env does not report info['task'] at the end of an episode; "
+                    "a task-settable env is needed"
+                )
+            task = np.asarray(info["task"], dtype=np.float64)
+            if not _same(task, expected):
+                raise RuntimeError(
+                    f"worker {i} finished an episode on task {task.tolist()} but the curriculum "
+                    f"recorded {expected.tolist()} for it: tasks and episodes are out of step"
+                )
+            if "episode_return" not in info:
+                raise RuntimeError(
+                    f"worker {i}'s terminal info lacks 'episode_return' (is TaskQueueWrapper the "
+                    "outermost task-aware wrapper?)"
+                )
+            extra = {"success": bool(info["is_success"])} if "is_success" in info else {}
+            self.teacher.update(task, float(info["episode_return"]), **extra)
+            self.n_reported_ += 1
+            self.last_task_ = task
+            # The worker auto-reset on its queued task already; queue the one after it.
+            started = self._queued[i]
+            assert started is not None
+            self._check(self.reset_infos[i], started, i, "auto-reset")
+            self._current[i] = started
+            self._queue(i, self._draw())
+        return obs, rewards, dones, infos
+
+    def _check(self, reset_info: dict[str, Any], expected: np.ndarray, i: int, where: str) -> None:
+        # Reset infos are only visible when this wrapper sits right on the SB3 vec env; where they
+        # are not, the terminal-step check above still catches any mismatch one episode later.
+        if "task" in reset_info:
+            got = np.asarray(reset_info["task"], dtype=np.float64)
+            if not _same(got, expected):
+                raise RuntimeError(
+                    f"worker {i} started task {got.tolist()} at {where}, the curriculum sent "
+                    f"{expected.tolist()}"
+                )
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        """Tasks in flight: ``{"current": [[...], ...], "queued": [[...], ...]}`` (JSON-able)."""
+        if any(t is None for t in self._current + self._queued):
+            raise RuntimeError("CurriculumVecEnv has no tasks in flight before its first reset")
+        return {
+            "current": [t.tolist() for t in self._current],  # type: ignore[union-attr]
+            "queued": [t.tolist() for t in self._queued],  # type: ignore[union-attr]
+            "n_reported": self.n_reported_,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Make the next ``reset()`` resume the tasks of :meth:`state_dict` (same ``n_envs``)."""
+        try:
+            current = [self.teacher.task_space.check(t) for t in state["current"]]
+            queued = [self.teacher.task_space.check(t) for t in state["queued"]]
+            n_reported = int(state["n_reported"])
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"not a CurriculumVecEnv state: {exc!r}") from exc
+        if len(current) != self.num_envs or len(queued) != self.num_envs:
+            raise ValueError(
+                f"curriculum state holds tasks for {len(current)} workers, this vec env has "
+                f"{self.num_envs}; resume with the same n_envs"
+            )
+        self._restore = {"current": current, "queued": queued}
+        self.n_reported_ = n_reported
+
+
+def make_curriculum_vec_env(
+    env: str | Callable[[], gym.Env],
+    teacher: Any,
+    n_envs: int = 1,
+    *,
+    vec_env: str = "dummy",
+    seed: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    start_method: str | None = None,
+    monitor: bool = True,
+) -> CurriculumVecEnv:
+    """Build ``n_envs`` task-settable envs in an SB3 vec env sharing ``teacher``.
+
+    Parameters
+    ----------
+    env:
+        A Gymnasium id (made with ``gym.make(env, **env_kwargs)``) or a no-argument factory.
+    teacher:
+        The central teacher (main process).
+    n_envs:
+        Number of workers (>= 1).
+    vec_env:
+        ``"dummy"`` (all workers in this process) or ``"subproc"`` (one process per worker).
+    seed:
+        If given, worker ``i``'s first reset is seeded with ``seed + i`` (SB3's ``VecEnv.seed``).
+    start_method:
+        Multiprocessing start method of ``SubprocVecEnv`` (``None``: SB3's default).
+    monitor:
+        Wrap each worker in SB3's ``Monitor`` (episode returns in SB3's ``rollout/`` logs).
+    """
+    if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
+        raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+    if vec_env not in VEC_ENV_KINDS:
+        raise ValueError(f"vec_env must be one of {VEC_ENV_KINDS}, got {vec_env!r}")
+    if not (isinstance(env, str) or callable(env)):
+        raise TypeError(f"env must be a Gymnasium id or a factory, got {env!r}")
+    fns = [_EnvFactory(env, env_kwargs or {}, teacher.task_space, monitor) for _ in range(n_envs)]
+    if vec_env == "dummy":
+        venv: VecEnv = DummyVecEnv(fns)  # type: ignore[arg-type]
+    else:
+        venv = SubprocVecEnv(fns, start_method=start_method)  # type: ignore[arg-type]
+    if seed is not None:
+        venv.seed(int(seed))
+    return CurriculumVecEnv(venv, teacher)
+
+
+class _EnvFactory:
+    """Picklable env factory for SubprocVecEnv workers."""
+
+    def __init__(
+        self, env: str | Callable[[], gym.Env], kwargs: dict[str, Any], space: Any, monitor: bool
+    ):
+        self.env, self.kwargs, self.space, self.monitor = env, kwargs, space, monitor
+
+    def __call__(self) -> gym.Env:
+        if isinstance(self.env, str):
+            import spalp.envs  # noqa: F401 - registers spalp's ids inside fresh worker processes
+
+            made = gym.make(self.env, **self.kwargs)
+        else:
+            made = self.env()
+        wrapped: gym.Env = TaskQueueWrapper(made, task_space=self.space)
+        if self.monitor:
+            from stable_baselines3.common.monitor import Monitor
+
+            wrapped = Monitor(wrapped)
+        return wrapped

@@ -1,0 +1,173 @@
+"""Gymnasium wrappers that feed tasks to a task-settable environment.
+
+A *task-settable* environment accepts ``reset(options={"task": task})`` and reports the task it
+runs with in ``info["task"]`` from ``reset`` and every ``step`` (``spalp/StumpTracks-v0`` does).
+Two wrappers build on that contract:
+
+- :class:`CurriculumWrapper`: one environment, one teacher in the same process. At each reset it
+  asks the teacher for the next task; at each episode end it reports the episode's return (and the
+  success flag, when the env reports ``info["is_success"]``) to the teacher.
+- :class:`TaskQueueWrapper`: the worker side of :class:`spalp.rl.vec.CurriculumVecEnv`. It holds
+  the task queued for the *next* reset, so that SB3's automatic reset (which passes no options)
+  starts the next episode on the task the central teacher chose.
+
+Both check the echo ``info["task"]`` so that a task silently not reaching the simulator is an
+error, not a quiet no-op.
+"""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import ArrayLike
+
+from spalp.tasks import TaskSpace
+
+__all__ = ["CurriculumWrapper", "TaskQueueWrapper", "check_task_echo"]
+
+# Echoed tasks may differ from the requested one by the round-off of TaskSpace.check's clipping.
+_ECHO_ATOL = 1e-8
+
+
+def check_task_echo(info: dict[str, Any], expected: np.ndarray | None, *, where: str) -> np.ndarray:
+    """Return ``info["task"]`` (float64), checking it is present and (if given) is ``expected``.
+
+    Raises ``ValueError`` when the environment does not report its task (it is then not a
+    task-settable environment) or reports another task than the one requested.
+    """
+    if "task" not in info:
+        raise ValueError(
+            f"the environment does not report its task in info['task'] ({where}); curriculum "
+            "wrappers need an env that accepts reset(options={'task': ...}) and echoes the task "
+            "in the info of reset and step (as spalp/StumpTracks-v0 does)"
+        )
+    echoed = np.asarray(info["task"], dtype=np.float64)
+    if expected is not None and (
+        echoed.shape != expected.shape or not np.allclose(echoed, expected, rtol=0, atol=_ECHO_ATOL)
+    ):
+        raise ValueError(
+            f"the environment runs task {echoed.tolist()} but was given {expected.tolist()} "
+            f"({where}): the task did not reach the simulator"
+        )
+    return echoed
+
+
+class CurriculumWrapper(gym.Wrapper):
+    """Draw each episode's task from ``teacher`` and report the episode's outcome back to it.
+
+    Parameters
+    ----------
+    env:
+        A task-settable environment (see the module docstring).
+    teacher:
+        A :class:`spalp.teachers.Teacher` (anything with ``sample()``, ``update(task, reward,
+        **info)`` and ``task_space``). It lives in this process: use
+        :class:`spalp.rl.vec.CurriculumVecEnv` for SB3 vectorised environments.
+
+    At each episode end (``terminated or truncated``) the teacher gets
+    ``teacher.update(task, episode_return, success=info["is_success"])``, the ``success`` keyword
+    only when the env reports ``is_success``. ``episode_return`` is the undiscounted sum of the
+    env's rewards (float64). Normalising it to [0, 1] is the teacher's job (its ``reward_range``
+    option), not this wrapper's.
+    """
+
+    def __init__(self, env: gym.Env, teacher: Any):
+        super().__init__(env)
+        self.teacher = teacher
+        self.task_: np.ndarray | None = None
+        self.episode_return_ = 0.0
+        self._reported = True
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset on the teacher's next task; ``options`` must not contain ``"task"``."""
+        options = dict(options or {})
+        if "task" in options:
+            raise ValueError(
+                "CurriculumWrapper chooses the tasks itself; do not pass options['task'] (reset "
+                "the unwrapped env to run a task of your own)"
+            )
+        task = self.teacher.task_space.check(self.teacher.sample(), what="teacher task")
+        options["task"] = task
+        obs, info = self.env.reset(seed=seed, options=options)
+        check_task_echo(info, task, where="reset")
+        self.task_ = task
+        self.episode_return_ = 0.0
+        self._reported = False
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self.task_ is None:
+            raise RuntimeError("CurriculumWrapper.step called before reset")
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.episode_return_ += float(reward)
+        if (terminated or truncated) and not self._reported:
+            task = check_task_echo(info, self.task_, where="terminal step")
+            extra = {"success": bool(info["is_success"])} if "is_success" in info else {}
+            self.teacher.update(task, self.episode_return_, **extra)
+            self._reported = True  # stepping past the end must not report the episode twice
+        return obs, reward, terminated, truncated, info
+
+
+class TaskQueueWrapper(gym.Wrapper):
+    """Hold the task of the next episode, for resets that pass no options (SB3's auto-reset).
+
+    :meth:`queue_task` stores a task; the next ``reset`` without ``options["task"]`` consumes it.
+    A ``reset`` with ``options["task"]`` uses that task and keeps the queue. A reset with neither
+    raises ``RuntimeError`` (the central teacher's bookkeeping would be wrong otherwise).
+
+    On the terminal step of an episode, ``info["episode_return"]`` carries the episode's return
+    (float64 sum of rewards, unaffected by the float32 reward buffers of SB3's vec envs).
+
+    Parameters
+    ----------
+    env:
+        A task-settable environment.
+    task_space:
+        If given, queued tasks are validated against it (clear ``ValueError`` on shape / bounds).
+    """
+
+    def __init__(self, env: gym.Env, task_space: TaskSpace | None = None):
+        super().__init__(env)
+        self.task_space = task_space
+        self.queued_task_: np.ndarray | None = None
+        self.task_: np.ndarray | None = None
+        self.episode_return_ = 0.0
+
+    def queue_task(self, task: ArrayLike) -> None:
+        """Use ``task`` (task units, shape ``(d,)``) at the next reset that passes no task."""
+        if self.task_space is not None:
+            arr = self.task_space.check(task, what="queued task")
+        else:
+            arr = np.array(task, dtype=np.float64)
+        self.queued_task_ = arr
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        options = dict(options or {})
+        if options.get("task") is not None:
+            task = np.asarray(options["task"], dtype=np.float64)
+        elif self.queued_task_ is not None:
+            task, self.queued_task_ = self.queued_task_, None
+        else:
+            raise RuntimeError(
+                "TaskQueueWrapper.reset: no task given in options and none queued; the central "
+                "teacher must queue the next task before an episode ends"
+            )
+        options["task"] = task
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.task_ = check_task_echo(info, task, where="reset")
+        self.episode_return_ = 0.0
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.episode_return_ += float(reward)
+        if terminated or truncated:
+            check_task_echo(info, self.task_, where="terminal step")
+            info["episode_return"] = self.episode_return_
+        return obs, reward, terminated, truncated, info
