@@ -87,15 +87,19 @@ def best_k(log_likelihoods: list[float], dim: int) -> int:
     return list(KS)[int(np.argmin(aic))]
 
 
-def median_ms(fn, X: np.ndarray, reps: int) -> float:
-    """Median milliseconds of ``fn(X, seed)`` over reps calls (one warm-up call first)."""
+def median_ms(fn, X: np.ndarray, reps: int) -> tuple[float, float]:
+    """Median wall-clock and CPU milliseconds of ``fn(X, seed)`` over reps calls.
+
+    One warm-up call first. CPU time is less disturbed by other processes on a busy machine.
+    """
     fn(X, 0)
-    times = []
+    wall, cpu = [], []
     for r in range(reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn(X, r)
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return 1e3 * float(np.median(wall)), 1e3 * float(np.median(cpu))
 
 
 def main() -> None:
@@ -105,13 +109,16 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=250, help="rows per data set")
     args = parser.parse_args()
 
-    print(f"n = {args.n}, k = 2..10, full covariance; median ms per refit of all 9 candidates")
+    print(f"n = {args.n}, k = 2..10, full covariance; median ms per refit of all 9 candidates "
+          "(wall / CPU)")
     for d in (2, 3):
         X = alp_like_data(np.random.default_rng(1000 + d), args.n, d, "uniform")
-        t_sk = median_ms(sklearn_fits, X, args.reps)
-        t_ours = median_ms(ours, X, args.reps)
-        print(f"D = {d + 1}: scikit-learn {t_sk:7.1f} ms | batched EM {t_ours:6.1f} ms "
-              f"| speed-up x{t_sk / t_ours:.1f}")
+        sk_wall, sk_cpu = median_ms(sklearn_fits, X, args.reps)
+        our_wall, our_cpu = median_ms(ours, X, args.reps)
+        print(f"D = {d + 1}: scikit-learn {sk_wall:6.1f} / {sk_cpu:6.1f} ms | batched EM "
+              f"{our_wall:5.1f} / {our_cpu:5.1f} ms | speed-up x{sk_wall / our_wall:.1f}")
+    if args.datasets < 1:
+        return
 
     print(f"\nagreement of the lowest-AIC k over {args.datasets} data sets per D "
           f"(kinds cycle through {', '.join(KINDS)})")
