@@ -120,8 +120,8 @@ class HypercubeEnv:
         Default 0.3 (steepest growth after about 34 samples).
     sigmoid_steepness:
         ``k`` (> 0), the dimensionless steepness of the logistic (per ``sigmoid_steps`` samples).
-        Default 6: the growth per sample starts at about half its peak, the flattest curve that
-        is still clearly S-shaped (see ``docs/toy.md``).
+        Default 6: the growth per sample starts at about half its peak (slow start). Midpoint and
+        steepness were picked among S-shaped curves by the random-teacher rows (``docs/toy.md``).
     transfer_neighbours:
         Which neighbours are averaged, one of :data:`TRANSFER_NEIGHBOURS`.
     transfer_unsampled:
