@@ -1,0 +1,300 @@
+"""Tests of the SAC training command: config, profiles, test set, callbacks, train and resume."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.rl
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("gymnasium")
+
+from stable_baselines3 import SAC  # noqa: E402
+from stable_baselines3.common.callbacks import CallbackList  # noqa: E402
+from stable_baselines3.common.logger import configure  # noqa: E402
+
+from spalp import TaskSpace  # noqa: E402
+from spalp.rl.callbacks import (  # noqa: E402
+    CurriculumCheckpointCallback,
+    TeacherLoggerCallback,
+    TestSetEvalCallback,
+    latest_checkpoint,
+)
+from spalp.rl.cli import add_evaluate_parser, add_train_parser  # noqa: E402
+from spalp.rl.config import SAC_DEFAULTS, load_config, resolve_config  # noqa: E402
+from spalp.rl.evaluation import (  # noqa: E402
+    STUMP_TRACKS_SEED,
+    EvaluationLog,
+    EvaluationResult,
+    draw_test_set,
+    evaluate_tasks,
+    load_test_set,
+)
+from spalp.rl.probe import EchoTaskEnv  # noqa: E402
+from spalp.rl.profiles import get_profile  # noqa: E402
+from spalp.rl.vec import make_curriculum_vec_env  # noqa: E402
+from spalp.teachers import Teacher, make  # noqa: E402
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+SPACE = TaskSpace.unit(2)
+
+TINY = """
+[sac]
+buffer_size = 5000
+batch_size = 32
+learning_starts = 200
+net_arch = [16, 16]
+device = "cpu"
+
+[teacher]
+fit_rate = 10
+
+[env]
+max_episode_steps = 60
+
+[evaluation]
+n_tasks = 2
+max_episode_steps = 40
+"""
+
+
+def cli(*argv: str) -> int:
+    parser = argparse.ArgumentParser(prog="spalp")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_train_parser(sub)
+    add_evaluate_parser(sub)
+    args = parser.parse_args(list(argv))
+    return args.func(args)
+
+
+# ---------------------------------------------------------------------- config and profiles
+def test_reference_sac_defaults():
+    assert SAC_DEFAULTS["learning_rate"] == 1e-3 and SAC_DEFAULTS["buffer_size"] == 2_000_000
+    assert SAC_DEFAULTS["batch_size"] == 1000 and SAC_DEFAULTS["ent_coef"] == 0.005
+    assert SAC_DEFAULTS["learning_starts"] == 10_000 and SAC_DEFAULTS["net_arch"] == [400, 300]
+    cfg = resolve_config(get_profile("stump-tracks").sac, {"sac": {"batch_size": 8}})
+    assert cfg["sac"]["batch_size"] == 8 and cfg["sac"]["tau"] == 0.005
+
+
+@pytest.mark.parametrize(
+    "suffix,text",
+    [
+        (".toml", '[sac]\nbatch_size = 7\nent_coef = "auto"\n'),
+        (".json", '{"sac": {"batch_size": 7, "ent_coef": "auto"}}'),
+        (".yaml", "sac:\n  batch_size: 7\n  ent_coef: auto\n"),
+    ],
+)
+def test_config_formats(tmp_path, suffix, text):
+    if suffix == ".yaml":
+        pytest.importorskip("yaml")
+    path = tmp_path / f"c{suffix}"
+    path.write_text(text)
+    assert load_config(path) == {"sac": {"batch_size": 7, "ent_coef": "auto"}}
+
+
+@pytest.mark.parametrize(
+    "cfg,match",
+    [
+        ({"sac": {"batch_sise": 3}}, "unknown key 'batch_sise' in \\[sac\\]; allowed: "),
+        ({"sacc": {}}, "unknown section \\[sacc\\]"),
+        ({"sac": {"batch_size": 0}}, "batch_size must be a positive integer"),
+        ({"sac": {"activation": "gelu"}}, "activation must be one of"),
+        ({"sac": {"gamma": True}}, "gamma must be a number"),
+        ({"evaluation": {"n_tasks": "all"}}, "n_tasks must be"),
+    ],
+)
+def test_bad_config(cfg, match):
+    with pytest.raises(ValueError, match=match):
+        load_config(cfg)
+
+
+def test_bad_config_files(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sac\n")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        load_config(bad)
+    with pytest.raises(ValueError, match="unknown format"):
+        load_config(_touch(tmp_path))
+    with pytest.raises(FileNotFoundError):
+        load_config(tmp_path / "missing.toml")
+
+
+def _touch(tmp_path):
+    path = tmp_path / "c.ini"
+    path.write_text("")
+    return path
+
+
+def test_profiles():
+    profile = get_profile("stump-tracks")
+    assert get_profile("spalp/StumpTracks-v0") is profile
+    assert profile.reward_range == (-150.0, 350.0) and profile.mastery_threshold == 230.0
+    with pytest.raises(ValueError, match=r"unknown environment 'walker'.*stump-tracks"):
+        get_profile("walker")
+    pytest.importorskip("Box2D")
+    from spalp.envs.stump_tracks import StumpTracksEnv
+
+    assert profile.task_space == StumpTracksEnv.TASK_SPACE
+
+
+# ---------------------------------------------------------------------- test set and CSV
+def test_stored_test_set_is_the_documented_draw():
+    tasks, meta = load_test_set("stump_tracks_test_set.json")
+    profile = get_profile("stump-tracks")
+    assert tasks.shape == (50, 2) and meta["seed"] == STUMP_TRACKS_SEED
+    np.testing.assert_array_equal(tasks, draw_test_set(profile.task_space, 50, STUMP_TRACKS_SEED))
+    assert TaskSpace.from_dict(meta["task_space"]) == profile.task_space
+    # Uniform over the box: both coordinates spread over their ranges.
+    assert tasks[:, 0].max() > 2.5 and tasks[:, 1].max() > 5.0 and tasks.min() < 0.5
+
+
+def test_evaluation_log(tmp_path):
+    log = EvaluationLog(tmp_path / "e.csv", 3)
+    for step in (10, 20, 30):
+        log.append(step, EvaluationResult(np.array([1.0, 300.0, 231.5]), np.array([0, 1, 1], bool)))
+    rows = log.rows()
+    assert [r["step"] for r in rows] == [10, 20, 30]
+    assert rows[0]["percent_mastered"] == pytest.approx(200 / 3)
+    assert rows[0]["return_02"] == 231.5
+    assert log.truncate_after(15) == 2 and [r["step"] for r in log.rows()] == [10]
+    assert not list(tmp_path.glob(".*tmp"))  # no temporary file left behind
+    with pytest.raises(ValueError, match="expected 6 columns"):
+        EvaluationLog(tmp_path / "e.csv", 4)
+    with pytest.raises(ValueError, match="returns"):
+        log.append(40, EvaluationResult(np.zeros(2), np.zeros(2, bool)))
+
+
+def test_evaluate_tasks_on_the_probe():
+    tasks = np.array([[0.1, 0.2], [0.9, 0.9]])
+    result = evaluate_tasks(
+        lambda obs: np.zeros(1, np.float32), lambda: EchoTaskEnv(SPACE, 3, 3), tasks, threshold=5.0
+    )
+    np.testing.assert_allclose(result.returns, 3 * (1 + tasks.sum(axis=1)))
+    assert result.mastered.tolist() == [False, True] and result.percent_mastered == 50.0
+
+
+# ---------------------------------------------------------------------- callbacks
+def test_callbacks_log_metrics_and_save_checkpoints(tmp_path):
+    teacher = make("alp-gmm", SPACE, seed=0, fit_rate=5, reward_range=(0, 20))
+    venv = make_curriculum_vec_env(lambda: EchoTaskEnv(SPACE, 2, 6), teacher, 2, seed=0)
+    model = SAC(
+        "MlpPolicy", venv, learning_starts=10**6, buffer_size=1000, seed=0, device="cpu",
+        policy_kwargs={"net_arch": [8]},
+    )
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    log = EvaluationLog(tmp_path / "eval.csv", 2)
+    tasks = np.array([[0.2, 0.2], [0.8, 0.8]])
+
+    def evaluate(m):
+        return evaluate_tasks(
+            lambda o: m.predict(o, deterministic=True)[0], lambda: EchoTaskEnv(SPACE, 2, 2), tasks,
+            threshold=4.0,
+        )
+
+    ckpt = CurriculumCheckpointCallback(tmp_path / "ckpt", teacher, venv, keep_models=1)
+    evaluation = TestSetEvalCallback(evaluate, 100, log, callback_after_eval=ckpt)
+    model.learn(300, callback=CallbackList([TeacherLoggerCallback(teacher, venv), evaluation]),
+                log_interval=1)
+    venv.close()
+
+    header = (tmp_path / "log" / "progress.csv").read_text().splitlines()[0].split(",")
+    for key in ("teacher/n_episodes", "teacher/mean_alp", "teacher/k", "curriculum/episodes",
+                "curriculum/last_task/x0", "eval/percent_mastered"):
+        assert key in header
+    assert [r["step"] for r in log.rows()] == [100, 200, 300]
+    names = sorted(p.name for p in (tmp_path / "ckpt").iterdir())
+    assert "model_300.zip" in names and "model_100.zip" not in names  # keep_models=1
+    for step in (100, 200, 300):
+        assert f"teacher_{step}.npz" in names and f"state_{step}.json" in names
+    state = latest_checkpoint(tmp_path / "ckpt")
+    assert state["step"] == 300
+    restored = Teacher.load(state["teacher"])
+    assert restored.n_episodes_ == teacher.n_episodes_ == state["teacher_episodes"]
+    np.testing.assert_array_equal(restored.sample(), teacher.sample())
+    assert len(state["curriculum"]["current"]) == 2
+
+
+# ---------------------------------------------------------------------- training command
+@pytest.fixture
+def tiny_config(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+def test_train_resume_and_evaluate_through_the_cli(tmp_path, tiny_config, capsys):
+    pytest.importorskip("Box2D")
+    out = tmp_path / "run"
+    base = ["train", "stump-tracks", "--teacher", "spalp", "--reward-bound", "-0.1",
+            "--eval-every", "500", "--n-envs", "2", "--seed", "0", "--out", str(out),
+            "--config", str(tiny_config), "--no-progress"]
+    assert cli(*base, "--steps", "1500") == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["teacher_options"]["reward_bound"] == -0.1
+    assert run["teacher_options"]["reward_range"] == [-150.0, 350.0]
+    assert run["resolved_config"]["sac"]["gradient_steps"] == "auto"
+    assert list((out / "tb").glob("events.out.tfevents.*"))
+    log = EvaluationLog(out / "evaluation.csv", 2)
+    assert [r["step"] for r in log.rows()] == [500, 1000, 1500]
+    ckpt = out / "checkpoints"
+    assert {"model_1500.zip", "teacher_1500.npz", "state_1500.json"} <= {
+        p.name for p in ckpt.iterdir()
+    }
+
+    # Simulate a run killed after its 1000-step checkpoint and its 1500-step evaluation row.
+    for name in ("model_1500.zip", "teacher_1500.npz", "state_1500.json"):
+        (ckpt / name).unlink()
+    (ckpt / "latest.json").write_text(json.dumps({"step": 1000, "state": "state_1000.json"}))
+    saved = Teacher.load(ckpt / "teacher_1000.npz")
+    assert cli(*base, "--steps", "2000", "--resume") == 0
+    assert [r["step"] for r in log.rows()] == [500, 1000, 1500, 2000]  # 1500 redone, once
+    final = Teacher.load(ckpt / "teacher_2000.npz")
+    assert final.n_episodes_ > saved.n_episodes_
+    np.testing.assert_array_equal(  # the resumed teacher grew from the saved one's history
+        final.history_.tasks[: saved.history_.n], saved.history_.tasks[: saved.history_.n]
+    )
+    assert len(list((out / "tb").glob("events.out.tfevents.*"))) == 2
+
+    capsys.readouterr()
+    assert cli("evaluate", str(out)) == 0
+    assert "% mastered (" in capsys.readouterr().out
+    assert [r["step"] for r in EvaluationLog(out / "reevaluation.csv", 2).rows()] == [2000]
+
+
+@pytest.mark.parametrize(
+    "extra,match",
+    [
+        (["--teacher", "goalgan"], "unknown teacher 'goalgan'"),
+        (["--teacher", "random", "--reward-bound", "-0.1"], "spalp teacher only"),
+        (["--teacher", "spalp", "--reward-bound", "0.5"], "reward_bound must be in"),
+        (["--teacher", "random", "--n-envs", "0"], "n_envs must be a positive integer"),
+        (["--teacher", "random", "--resume"], "cannot resume"),
+    ],
+)
+def test_train_bad_input(tmp_path, tiny_config, capsys, extra, match):
+    argv = ["train", "stump-tracks", "--steps", "100", "--eval-every", "50",
+            "--out", str(tmp_path / "r"), "--config", str(tiny_config), "--no-progress", *extra]
+    assert cli(*argv) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_train_refuses_unknown_env_key_and_existing_run(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[sac]\nlearning_rat = 0.1\n")
+    argv = ["train", "stump-tracks", "--teacher", "random", "--steps", "10", "--eval-every", "5",
+            "--out", str(tmp_path / "r"), "--no-progress"]
+    assert cli(*argv, "--config", str(cfg)) == 2
+    assert "unknown key 'learning_rat'" in capsys.readouterr().err
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "run.json").write_text("{}")
+    assert cli(*argv) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    argv[1] = "walker"
+    assert cli(*argv) == 2
+    assert "unknown environment 'walker'" in capsys.readouterr().err
+    assert cli("evaluate", str(tmp_path / "nothing")) == 2
