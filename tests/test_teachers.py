@@ -84,7 +84,6 @@ def test_alp_zero_with_at_most_five_earlier_episodes() -> None:
     np.testing.assert_array_equal(alps[:6], 0.0)
     expected = brute_force_nn_rewards(tasks, rewards)
     np.testing.assert_array_equal(alps[6:], np.abs(rewards[6:] - expected[6:]))
-    assert alps[6] > 0 or rewards[6] == expected[6]
 
 
 def test_alp_nearest_earlier_neighbour_by_hand() -> None:
