@@ -18,7 +18,9 @@ unknown sections or keys are a ``ValueError`` naming the allowed ones::
     device = "auto"
 
     [teacher]             # constructor options of the teacher (see spalp.teachers)
-    fit_rate = 250
+    fit_rate = 250        # options here go to whichever teacher is trained ...
+    [teacher.spalp]       # ... options in [teacher.<name>] only to that teacher
+    reward_bound = -0.1
 
     [env]
     max_episode_steps = 2000  # None / absent: the registered limit

@@ -47,6 +47,9 @@ class TrainingProfile:
         SAC settings overriding :data:`spalp.rl.config.SAC_DEFAULTS` for this env.
     env_kwargs:
         Keyword arguments of ``gym.make``.
+    teacher_options:
+        Per-teacher constructor defaults for this env, ``{teacher name: {option: value}}``; the
+        config's ``[teacher]`` section and ``--reward-bound`` override them.
     source:
         Where the defaults come from (shown in ``docs/training.md`` and the run's ``run.json``).
     """
@@ -59,6 +62,7 @@ class TrainingProfile:
     mastery_threshold: float
     sac: Mapping[str, Any] = field(default_factory=dict)
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    teacher_options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -67,6 +71,11 @@ class TrainingProfile:
             raise ValueError(f"profile {self.name!r}: reward_range needs low < high, got {lo, hi}")
         object.__setattr__(self, "sac", MappingProxyType(dict(self.sac)))
         object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
+        object.__setattr__(
+            self,
+            "teacher_options",
+            MappingProxyType({k: dict(v) for k, v in self.teacher_options.items()}),
+        )
 
 
 PROFILES: dict[str, TrainingProfile] = {}
@@ -102,6 +111,8 @@ register_profile(
         test_set="stump_tracks_test_set.json",
         mastery_threshold=230.0,
         sac={},  # the SAC defaults are the walker's reference settings
+        # The SPALP paper's walker runs use r_b = -0.1 (its best bound there).
+        teacher_options={"spalp": {"reward_bound": -0.1}},
         source="ALP-GMM paper's walker protocol (shared/reference/stump-tracks.md)",
     )
 )

@@ -49,7 +49,17 @@ def _teacher_options(
 
     cls = get_class(teacher_name)  # ValueError naming the available teachers
     params = inspect.signature(cls.__init__).parameters
-    options = dict(cfg["teacher"])
+    # Profile defaults < [teacher] options for every teacher < [teacher.<name>] for this one.
+    from spalp.teachers import available
+
+    shared = {k: v for k, v in cfg["teacher"].items() if not isinstance(v, dict)}
+    for key, value in cfg["teacher"].items():
+        if isinstance(value, dict) and key not in available():
+            raise ValueError(
+                f"config: [teacher.{key}] names no teacher; teachers: {', '.join(available())}"
+            )
+    own = cfg["teacher"].get(cls.name, {})
+    options = {**profile.teacher_options.get(cls.name, {}), **shared, **own}
     if "reward_range" in params and "reward_range" not in options:
         options["reward_range"] = list(profile.reward_range)
     if reward_bound is not None:
@@ -276,6 +286,12 @@ def train(
             f"profile {profile.name!r} declares {profile.task_space!r}, the env has {env_space!r}"
         )
 
+    # Build the teacher before writing anything, so that bad options leave no half-made run.
+    if state is not None:
+        teacher = Teacher.load(state["teacher"])
+    else:
+        teacher = _make_teacher(profile, teacher_key, options, seed)
+
     run_dir.mkdir(parents=True, exist_ok=True)
     _write_json(
         run_file,
@@ -292,10 +308,6 @@ def train(
     )
     log = EvaluationLog(run_dir / EVAL_FILE, n_tasks)
 
-    if state is not None:
-        teacher = Teacher.load(state["teacher"])
-    else:
-        teacher = _make_teacher(profile, teacher_key, options, seed)
     venv = make_curriculum_vec_env(
         profile.env_id,
         teacher,
