@@ -84,6 +84,27 @@ def time_episodes(name: str, n: int, dim: int, seed: int) -> tuple[float, float,
     return float(np.median(outside)), float(np.mean(outside)), n_fits, fit_ms
 
 
+def time_nearest(sizes: tuple[int, ...], dim: int, seed: int) -> list[tuple[int, float]]:
+    """(n, best-of-7 us per nearest-neighbour query) for histories of ``n`` earlier episodes."""
+    import timeit
+
+    from spalp.teachers._history import EpisodeHistory
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for n in sizes:
+        history = EpisodeHistory(dim)
+        for task in rng.random((n, dim)):
+            history.add(task, 0.0)
+        query = rng.random(dim)
+        history._nearest(query, 0)  # builds the k-d tree once
+        reps = 200
+        timer = timeit.Timer(lambda q=query, h=history: h._nearest(q, 0))
+        best = min(timer.repeat(number=reps, repeat=7))
+        out.append((n, best / reps * 1e6))
+    return out
+
+
 def fit_rows(dim: int, seed: int, n: int = 250) -> np.ndarray:
     """Rows ``[task..., ALP]`` like a fit window: uniform tasks, ALP high in one corner."""
     rng = np.random.default_rng(seed)
@@ -130,7 +151,9 @@ def memory_run(name: str, n: int, dim: int, seed: int) -> tuple[float, float, fl
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=10000, help="episodes of the timing runs")
-    parser.add_argument("--memory-episodes", type=int, default=100000)
+    parser.add_argument(
+        "--memory-episodes", type=int, default=100000, help="0 skips the memory runs"
+    )
     parser.add_argument("--fit-repeats", type=int, default=15, help="fits timed per case")
     parser.add_argument("--dim", type=int, default=2, help="task dimensions of the episode runs")
     parser.add_argument("--seed", type=int, default=0)
@@ -151,6 +174,11 @@ def main(argv: list[str] | None = None) -> None:
         fit_col = f"{fit_ms:15.1f}" if n_fits else f"{'-':>15}"
         print(f"{name:<10}{med:11.1f}{mean:10.1f}{n_fits:6d}{fit_col}")
 
+    print("\nNearest-neighbour query inside update (k-d tree over the first multiple of 2048 rows")
+    print("plus brute force over the rest), best of 7, us:")
+    sizes = (100, 1000, 2047, 2100, 4000, 100000)
+    print("  " + "  ".join(f"n={n}: {us:.1f}" for n, us in time_nearest(sizes, args.dim, 0)))
+
     print(f"\nPer fit of the 9 candidates (k = 2..10) on 250 rows, median of {args.fit_repeats}")
     print(f"{'d':<4}{'backend':<10}{'ms/fit':>9}   chosen k")
     for dim in (2, 3):
@@ -158,6 +186,8 @@ def main(argv: list[str] | None = None) -> None:
             ms, ks = time_fits(dim, backend, args.fit_repeats)
             print(f"{dim:<4}{backend:<10}{ms:9.1f}   {ks}")
 
+    if args.memory_episodes <= 0:
+        return
     print(
         f"\nMemory over {args.memory_episodes} episodes (tracemalloc, d = {args.dim}; "
         "the run is slower under tracing)"
