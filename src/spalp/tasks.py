@@ -91,6 +91,15 @@ class TaskSpace:
         has the wrong shape, is not finite, or lies outside the bounds (beyond a relative tolerance
         of 1e-9 of the box width; values within it are clipped onto the bounds).
         """
+        # Fast path for the common case (a float64 task inside the box; NaN fails the comparisons).
+        if (
+            type(task) is np.ndarray
+            and task.dtype == np.float64
+            and task.shape == self.low.shape
+            and (self.low <= task).all()
+            and (task <= self.high).all()
+        ):
+            return task.copy()
         try:
             arr = np.array(task, dtype=np.float64)
         except (TypeError, ValueError) as exc:
@@ -134,7 +143,8 @@ class TaskSpace:
     def from_unit(self, unit: ArrayLike) -> np.ndarray:
         """Map points of the unit cube (shape ``(..., d)``) to task units, clipped to the bounds."""
         task = self.low + np.asarray(unit, dtype=np.float64) * self._width
-        return np.clip(task, self.low, self.high)
+        np.maximum(task, self.low, out=task)
+        return np.minimum(task, self.high, out=task)
 
     def sample_uniform(self, rng: np.random.Generator, size: int | None = None) -> np.ndarray:
         """Uniform task(s): shape ``(d,)`` if ``size`` is None, else ``(size, d)``."""

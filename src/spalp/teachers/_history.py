@@ -31,6 +31,8 @@ class EpisodeHistory:
         self._tasks = np.empty((1024, dim))
         self._rewards = np.empty(1024)
         self._nn_rewards = np.empty(1024)
+        self._sqnorms = np.empty(1024)  # |task|^2, for the brute-force ranking
+        self._max_sqnorm = 0.0
         self._tree = None
         self._tree_size = 0
 
@@ -55,7 +57,7 @@ class EpisodeHistory:
 
     def _grow(self) -> None:
         cap = 2 * self._tasks.shape[0]
-        for name in ("_tasks", "_rewards", "_nn_rewards"):
+        for name in ("_tasks", "_rewards", "_nn_rewards", "_sqnorms"):
             old = getattr(self, name)
             new = np.empty((cap, *old.shape[1:]))
             new[: self.n] = old[: self.n]
@@ -70,6 +72,9 @@ class EpisodeHistory:
         if self.n == self._tasks.shape[0]:
             self._grow()
         self._tasks[self.n] = task
+        sq = float((task * task).sum())
+        self._sqnorms[self.n] = sq
+        self._max_sqnorm = max(self._max_sqnorm, sq)
         self._rewards[self.n] = reward
         self._nn_rewards[self.n] = nn_reward
         self.n += 1
@@ -77,24 +82,39 @@ class EpisodeHistory:
 
     def _nearest(self, task: np.ndarray, start: int) -> int:
         if self.max_history is not None:
-            pts = self._tasks[start : self.n]
-            return start + int(np.argmin(((pts - task) ** 2).sum(axis=1)))
+            return self._brute(task, start, self.n)[0]
         m = (self.n // self.block) * self.block
         if m != self._tree_size:
             from scipy.spatial import cKDTree
 
             self._tree = cKDTree(self._tasks[:m].copy()) if m else None
             self._tree_size = m
-        best_i, best_d2 = -1, np.inf
-        if self._tree is not None:
-            d, i = self._tree.query(task, k=1)
-            best_i, best_d2 = int(i), float(d) ** 2
+        if self._tree is None:
+            return self._brute(task, 0, self.n)[0]
+        dist, i = self._tree.query(task, k=1)
         if self.n > m:
-            d2 = ((self._tasks[m : self.n] - task) ** 2).sum(axis=1)
-            j = int(np.argmin(d2))
-            if d2[j] < best_d2:
-                best_i = m + j
-        return best_i
+            j, d2 = self._brute(task, m, self.n)
+            if d2 < dist * dist:
+                return j
+        return int(i)
+
+    def _brute(self, task: np.ndarray, lo: int, hi: int) -> tuple[int, float]:
+        """Exact nearest point among ``[lo, hi)`` and its squared distance (earliest on ties).
+
+        ``|p|^2 - 2 p.x`` ranks the points with one matrix-vector product; the few candidates
+        within its round-off of the minimum are then re-ranked with exact distances.
+        """
+        pts = self._tasks[lo:hi]
+        approx = self._sqnorms[lo:hi] - 2.0 * (pts @ task)
+        j = int(np.argmin(approx))
+        slack = 16.0 * np.finfo(float).eps * (self._max_sqnorm + float(task @ task) + 1.0)
+        cand = np.flatnonzero(approx <= approx[j] + slack)
+        if cand.size == 1:
+            diff = pts[j] - task
+            return lo + j, float((diff * diff).sum())
+        d2 = ((pts[cand] - task) ** 2).sum(axis=1)
+        best = int(np.argmin(d2))
+        return lo + int(cand[best]), float(d2[best])
 
     # ------------------------------------------------------------------ state
     def arrays(self) -> dict[str, np.ndarray]:
@@ -123,5 +143,8 @@ class EpisodeHistory:
         self._tasks[:n] = tasks
         self._rewards[:n] = rewards
         self._nn_rewards[:n] = nn_rewards
+        self._sqnorms = np.empty(cap)
+        self._sqnorms[:n] = (tasks * tasks).sum(axis=1)
+        self._max_sqnorm = float(self._sqnorms[:n].max()) if n else 0.0
         self.n = n
         self._tree, self._tree_size = None, 0

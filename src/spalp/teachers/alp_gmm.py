@@ -193,7 +193,8 @@ class ALPGMM(Teacher):
         j = int(np.searchsorted(cum, self.rng_.random() * cum[-1], side="right"))
         j = min(j, len(cum) - 1)
         x = means[j] + chols[j] @ self.rng_.standard_normal(d)
-        np.clip(x, self._work_low, self._work_high, out=x)
+        np.maximum(x, self._work_low, out=x)
+        np.minimum(x, self._work_high, out=x)
         return self._work_to_unit(x)
 
     def _work_to_unit(self, x: np.ndarray) -> np.ndarray:
