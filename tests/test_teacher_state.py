@@ -348,3 +348,23 @@ def test_bad_zip_member_is_reported(tmp_path: Path) -> None:
         zf.writestr("__meta__.npy", b"garbage")
     with pytest.raises(TeacherStateError, match="are not arrays"):
         Teacher.load(path)
+
+
+def test_failed_load_leaves_teacher_unchanged():
+    from spalp import TaskSpace
+    from spalp.teachers import TeacherStateError, make
+
+    space = TaskSpace([0, 0], [1, 1])
+    teacher = make("alp-gmm", space, fit_rate=50, seed=3)
+    for _ in range(120):
+        task = teacher.sample()
+        teacher.update(task, float(task[0]))
+    before = teacher.state_dict()
+    bad = teacher.state_dict()
+    bad["arrays"]["rewards"] = bad["arrays"]["rewards"][:-1]  # inconsistent shapes
+    with pytest.raises(TeacherStateError):
+        teacher.load_state_dict(bad)
+    after = teacher.state_dict()
+    assert after["meta"] == before["meta"]
+    for key, value in before["arrays"].items():
+        np.testing.assert_array_equal(after["arrays"][key], value)

@@ -208,13 +208,18 @@ class Teacher(ABC):
                 f"state was saved with parameters {meta.get('params')!r}, "
                 f"this teacher has {params!r}"
             )
+        backup = self.state_dict() if self.n_episodes_ else None
         try:
             rng = np.random.default_rng()
             rng.bit_generator.state = meta["rng"]
             self._set_arrays(arrays)
             self._set_scalars(meta["scalars"])
             self.n_episodes_ = int(meta["n_episodes"])
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+            # Leave the teacher as it was, not half-loaded.
+            if backup is not None:
+                self._set_arrays(backup["arrays"])
+                self._set_scalars(_unjsonable(backup["meta"])["scalars"])
             raise TeacherStateError(f"teacher state is incomplete or malformed: {exc!r}") from exc
         self.rng_ = rng
 
