@@ -40,7 +40,8 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--teacher", required=True, help=f"one of {', '.join(TEACHERS)}")
     p.add_argument(
         "--reward-bound", type=float, default=None, metavar="RB",
-        help="SPALP's reward bound r_b in (-1, 0), e.g. -0.1 (spalp only)",
+        help="SPALP's reward bound r_b in (-1, 0) (spalp only; default: the profile's, -0.1 "
+        "for stump-tracks as in the SPALP paper)",
     )
     p.add_argument("--steps", type=int, required=True, help="total env steps of the run")
     p.add_argument("--eval-every", type=int, required=True, help="env steps between evaluations")

@@ -20,10 +20,12 @@ of episode ``k + 1`` of worker ``i`` has to be in the worker before episode ``k`
 3. The worker has already started its queued task; a fresh task is drawn and queued for the
    episode after it.
 
-The lag: each worker's next task is drawn one episode ahead, so a task is chosen before the teacher
-has seen the outcome of the episode running on that worker (and of those running on the others).
-With ``n_envs`` workers the teacher's samples are at most ``2 * n_envs - 1`` episodes behind its
-updates, instead of ``0`` with a single unvectorised env.
+The lag: each worker's next task is drawn one episode ahead, when its current episode *starts*
+rather than when it ends. The draw therefore misses the outcomes of the episodes that end while
+that worker runs one episode: its own current one (a lag of exactly one episode with
+``n_envs = 1``) and, with ``n_envs`` workers of similar episode lengths, about ``n_envs - 1`` more.
+(An unvectorised :class:`~spalp.rl.wrappers.CurriculumWrapper` has no lag.) ALP-GMM and SPALP
+refit only every ``fit_rate = 250`` episodes, so the lag changes little for them.
 
 Resuming
 --------
