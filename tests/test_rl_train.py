@@ -170,12 +170,31 @@ def test_evaluation_log(tmp_path):
 
 
 def test_evaluate_tasks_on_the_probe():
-    tasks = np.array([[0.1, 0.2], [0.9, 0.9]])
-    result = evaluate_tasks(
-        lambda obs: np.zeros(1, np.float32), lambda: EchoTaskEnv(SPACE, 3, 3), tasks, threshold=5.0
-    )
-    np.testing.assert_allclose(result.returns, 3 * (1 + tasks.sum(axis=1)))
-    assert result.mastered.tolist() == [False, True] and result.percent_mastered == 50.0
+    tasks = np.array([[0.1, 0.2], [0.9, 0.9], [0.5, 0.6]])
+    # Reference: each episode alone, reset with seed 7 + i.
+    expected = []
+    for i, task in enumerate(tasks):
+        env = EchoTaskEnv(SPACE, 1, 6)
+        env.reset(seed=7 + i, options={"task": task})
+        total, done = 0.0, False
+        while not done:
+            _, reward, done, _, _ = env.step(np.zeros(1, np.float32))
+            total += reward
+        expected.append(total)
+
+    def predict(obs):
+        assert obs.ndim == 2 and obs.shape[1] == 3  # a batch of observations
+        return np.zeros((len(obs), 1), np.float32)
+
+    for batch in (1, 2, 50):  # lockstep batches give the same episodes
+        result = evaluate_tasks(
+            predict, lambda: EchoTaskEnv(SPACE, 1, 6), tasks, threshold=5.0, seed=7, batch=batch
+        )
+        np.testing.assert_array_equal(result.returns, expected)
+        assert result.mastered.tolist() == [r > 5.0 for r in expected]
+    assert result.percent_mastered == pytest.approx(100 * np.mean(np.array(expected) > 5.0))
+    with pytest.raises(ValueError, match="batch"):
+        evaluate_tasks(predict, lambda: EchoTaskEnv(SPACE), tasks, threshold=5.0, batch=0)
 
 
 # ---------------------------------------------------------------------- callbacks

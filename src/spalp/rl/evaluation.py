@@ -84,28 +84,56 @@ def evaluate_tasks(
     *,
     threshold: float,
     seed: int = 0,
+    batch: int = 50,
 ) -> EvaluationResult:
     """Run one episode per task with actions ``predict(obs)``; returns and mastery flags.
 
-    ``make_env()`` gives a task-settable env (made once, reused); episode ``i`` is reset with
-    ``seed + i`` and ``options={"task": tasks[i]}`` and runs until terminated or truncated.
+    Parameters
+    ----------
+    predict:
+        Maps a batch of observations ``(k, *obs_shape)`` to actions ``(k, *action_shape)``
+        (``lambda obs: model.predict(obs, deterministic=True)[0]`` for an SB3 model).
+    make_env:
+        Gives a task-settable env; ``min(batch, len(tasks))`` of them are made and reused.
+    tasks:
+        Test tasks, float64 ``(n, d)`` in task units.
+    threshold:
+        A task is mastered when its return is strictly above it.
+    seed:
+        Episode ``i`` is reset with ``seed + i`` and ``options={"task": tasks[i]}``.
+    batch:
+        Episodes run side by side, stepped in lockstep with one ``predict`` call per step (a
+        single policy forward pass for the whole batch instead of one per env step).
     """
     from spalp.rl.wrappers import check_task_echo
 
-    env = make_env()
+    tasks = np.asarray(tasks, dtype=np.float64)
+    if isinstance(batch, bool) or int(batch) != batch or batch < 1:
+        raise ValueError(f"batch must be a positive integer, got {batch!r}")
     returns = np.zeros(len(tasks))
+    envs = [make_env() for _ in range(min(int(batch), len(tasks)))]
     try:
-        for i, task in enumerate(np.asarray(tasks, dtype=np.float64)):
-            obs, info = env.reset(seed=seed + i, options={"task": task})
-            check_task_echo(info, task, where="evaluation reset")
-            total, done = 0.0, False
-            while not done:
-                obs, reward, terminated, truncated, info = env.step(predict(obs))
-                total += float(reward)
-                done = terminated or truncated
-            returns[i] = total
+        for first in range(0, len(tasks), len(envs)):
+            idx = list(range(first, min(first + len(envs), len(tasks))))
+            obs = []
+            for env, i in zip(envs, idx, strict=False):
+                o, info = env.reset(seed=seed + i, options={"task": tasks[i]})
+                check_task_echo(info, tasks[i], where="evaluation reset")
+                obs.append(o)
+            active = list(range(len(idx)))  # positions in idx still running
+            while active:
+                actions = predict(np.stack([obs[j] for j in active]))
+                still = []
+                for action, j in zip(actions, active, strict=True):
+                    o, reward, terminated, truncated, _ = envs[j].step(action)
+                    returns[idx[j]] += float(reward)
+                    obs[j] = o
+                    if not (terminated or truncated):
+                        still.append(j)
+                active = still
     finally:
-        env.close()
+        for env in envs:
+            env.close()
     return EvaluationResult(returns=returns, mastered=returns > threshold)
 
 
