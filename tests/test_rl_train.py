@@ -270,14 +270,22 @@ def test_train_resume_and_evaluate_through_the_cli(tmp_path, tiny_config, capsys
         (ckpt / name).unlink()
     (ckpt / "latest.json").write_text(json.dumps({"step": 1000, "state": "state_1000.json"}))
     saved = Teacher.load(ckpt / "teacher_1000.npz")
-    assert cli(*base, "--steps", "2000", "--resume") == 0
+    # Resume in worker processes this time: the vec env kind may change between sessions.
+    assert cli(*base, "--steps", "2000", "--resume", "--vec-env", "subproc") == 0
     assert [r["step"] for r in log.rows()] == [500, 1000, 1500, 2000]  # 1500 redone, once
     final = Teacher.load(ckpt / "teacher_2000.npz")
     assert final.n_episodes_ > saved.n_episodes_
     np.testing.assert_array_equal(  # the resumed teacher grew from the saved one's history
         final.history_.tasks[: saved.history_.n], saved.history_.tasks[: saved.history_.n]
     )
-    assert len(list((out / "tb").glob("events.out.tfevents.*"))) == 2
+    events = sorted((out / "tb").glob("events.out.tfevents.*"))
+    assert len(events) == 2  # one per session
+    ea_mod = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
+    for path in events:
+        acc = ea_mod.EventAccumulator(str(path))
+        acc.Reload()
+        tags = set(acc.Tags()["scalars"])
+        assert {"teacher/alpha", "teacher/n_episodes", "eval/percent_mastered"} <= tags
 
     capsys.readouterr()
     assert cli("evaluate", str(out)) == 0
