@@ -21,6 +21,7 @@ from stable_baselines3.common.logger import configure  # noqa: E402
 from spalp import TaskSpace  # noqa: E402
 from spalp.rl.callbacks import (  # noqa: E402
     CurriculumCheckpointCallback,
+    ProgressBarCallback,
     TeacherLoggerCallback,
     TestSetEvalCallback,
     latest_checkpoint,
@@ -217,9 +218,16 @@ def test_callbacks_log_metrics_and_save_checkpoints(tmp_path):
 
     ckpt = CurriculumCheckpointCallback(tmp_path / "ckpt", teacher, venv, keep_models=1)
     evaluation = TestSetEvalCallback(evaluate, 100, log, callback_after_eval=ckpt)
-    model.learn(300, callback=CallbackList([TeacherLoggerCallback(teacher, venv), evaluation]),
-                log_interval=1)
+    periodic = CurriculumCheckpointCallback(tmp_path / "every", teacher, save_freq=150)
+    bar = ProgressBarCallback(300, 0, evaluation, teacher)
+    callbacks = [TeacherLoggerCallback(teacher, venv), evaluation, periodic, bar]
+    model.learn(300, callback=CallbackList(callbacks), log_interval=1)
     venv.close()
+    assert bar.bar.n == 300 and "mastered" in str(bar.bar.postfix)
+    assert sorted(p.name for p in (tmp_path / "every").glob("teacher_*.npz")) == [
+        "teacher_150.npz", "teacher_300.npz"
+    ]
+    assert latest_checkpoint(tmp_path / "every")["curriculum"] is None
 
     header = (tmp_path / "log" / "progress.csv").read_text().splitlines()[0].split(",")
     for key in ("teacher/n_episodes", "teacher/mean_alp", "teacher/k", "curriculum/episodes",

@@ -13,4 +13,5 @@ sub-modules import their dependencies themselves.
 - :mod:`spalp.rl.config`: the config file schema (TOML / YAML / JSON).
 - :mod:`spalp.rl.train`: :func:`~spalp.rl.train.train` and :func:`~spalp.rl.train.evaluate`.
 - :mod:`spalp.rl.cli`: the ``spalp train`` and ``spalp evaluate`` sub-commands.
+- :mod:`spalp.rl.probe`: :class:`~spalp.rl.probe.EchoTaskEnv`, a tiny task-echoing env for tests.
 """
