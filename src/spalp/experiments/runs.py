@@ -1,12 +1,18 @@
 """Runs: one (environment config, teacher config, seed, length), written to one run directory.
 
 A run directory is complete exactly when its ``summary.json`` exists: it is written last and
-atomically, so a killed run leaves none and is redone from scratch; a complete run is never redone.
-Run kinds are registered in :data:`RUN_KINDS` (``"toy"`` here; RL kinds plug in the same way).
+atomically, so a killed run leaves none and is redone; a complete run is never redone. A run that
+raised has ``failed.json`` (error, traceback) and no ``summary.json``.
+
+Run kinds are registered in :data:`RUN_KINDS` (``"toy"`` in :mod:`spalp.experiments.toy`,
+``"stump-tracks"`` and ``"ball-catching"`` in :mod:`spalp.experiments.rl_runs`). A kind registered
+with ``resumable=True`` keeps the partial files of an interrupted attempt and continues from them
+(the RL kinds resume from their last checkpoint); the others restart from scratch.
 """
 
 from __future__ import annotations
 
+import json
 import shutil
 import time
 import traceback
@@ -17,21 +23,54 @@ from typing import Any
 
 from spalp.experiments.io import read_json, write_json
 
-__all__ = ["RUN_KINDS", "RunSpec", "execute_run", "is_complete", "register_run_kind"]
+__all__ = [
+    "FAILED",
+    "RESUMABLE_KINDS",
+    "RUN_KINDS",
+    "SUMMARY",
+    "RunSpec",
+    "execute_run",
+    "import_run_kinds",
+    "is_complete",
+    "is_failed",
+    "register_run_kind",
+]
 
 SUMMARY = "summary.json"
 FAILED = "failed.json"
 
 #: kind -> function(spec, run_dir) -> summary dict (metrics). The runner adds the bookkeeping.
-RUN_KINDS: dict[str, Callable[[RunSpec, Path], dict[str, Any]]] = {}
+RUN_KINDS: dict[str, Callable[..., dict[str, Any]]] = {}
+#: Kinds whose interrupted runs continue from their partial files instead of restarting.
+RESUMABLE_KINDS: set[str] = set()
+#: Modules that register run kinds; :func:`import_run_kinds` imports them (in worker processes).
+KIND_MODULES = ("spalp.experiments.toy", "spalp.experiments.rl_runs")
 
 
-def register_run_kind(kind: str) -> Callable[[Callable], Callable]:
+def register_run_kind(kind: str, *, resumable: bool = False) -> Callable[[Callable], Callable]:
+    """Decorator: ``fn(spec, run_dir, *, progress) -> metrics`` runs the runs of ``kind``.
+
+    ``resumable=True``: an interrupted run's directory is kept and ``fn`` is called on it again
+    (it must continue from what it finds there); otherwise the directory is cleared first.
+    """
+
     def decorator(fn: Callable) -> Callable:
         RUN_KINDS[kind] = fn
+        if resumable:
+            RESUMABLE_KINDS.add(kind)
+        else:
+            RESUMABLE_KINDS.discard(kind)
         return fn
 
     return decorator
+
+
+def import_run_kinds() -> None:
+    """Import every module that registers run kinds (a fresh worker process knows none)."""
+    import importlib
+
+    for module in KIND_MODULES:
+        importlib.import_module(module)
 
 
 @dataclass(frozen=True)
@@ -40,12 +79,15 @@ class RunSpec:
 
     Attributes
     ----------
-    kind: run kind (``"toy"``).
-    env: environment options (for the toy: :class:`~spalp.envs.HypercubeEnv` keyword arguments).
+    kind: run kind (``"toy"``, ``"stump-tracks"``, ``"ball-catching"``).
+    env: environment options (for the toy: :class:`~spalp.envs.HypercubeEnv` keyword arguments;
+        for RL kinds the training config's ``[env]`` section).
     teacher: ``{"name": registry name, "options": {...}}``.
     seed: the run's seed (the teacher's seed; the environment's where it draws anything).
-    episodes: length of the run (episodes for the toy).
+    episodes: length of the run: episodes for the toy, env steps for RL kinds.
     labels: ``{"env": ..., "teacher": ...}``: names for tables and plots, also the directory names.
+    options: options of the run kind that are neither env nor teacher (RL: ``eval_every``,
+        ``n_envs``, ``vec_env``, ``config``); empty for the toy.
     """
 
     kind: str
@@ -54,6 +96,12 @@ class RunSpec:
     seed: int
     episodes: int
     labels: dict[str, str] = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def length(self) -> int:
+        """Episodes (toy) or env steps (RL kinds): the run's length."""
+        return self.episodes
 
     @property
     def relpath(self) -> Path:
@@ -76,6 +124,7 @@ class RunSpec:
             seed=int(d["seed"]),
             episodes=int(d["episodes"]),
             labels=dict(d.get("labels", {})),
+            options=dict(d.get("options", {})),
         )
 
 
@@ -85,25 +134,48 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
-def is_complete(run_dir: Path) -> bool:
+def _canonical(d: dict[str, Any]) -> Any:
+    # JSON round trip: tuples become lists, as in a stored config.json.
+    return json.loads(json.dumps(d, sort_keys=True, default=str))
+
+
+def is_complete(run_dir: str | Path) -> bool:
+    """Whether ``run_dir`` holds a finished run (its ``summary.json``)."""
     return (Path(run_dir) / SUMMARY).is_file()
+
+
+def is_failed(run_dir: str | Path) -> bool:
+    """Whether the last attempt of the run in ``run_dir`` raised (``failed.json``, no summary)."""
+    return (Path(run_dir) / FAILED).is_file() and not is_complete(run_dir)
 
 
 def execute_run(spec: RunSpec, run_dir: str | Path, *, progress: bool = False) -> dict[str, Any]:
     """Run ``spec`` into ``run_dir`` unless it is complete; return its summary.
 
     A failure writes ``failed.json`` with the traceback and re-raises. Partial files of an earlier,
-    interrupted attempt are removed first: runs restart from scratch, they do not resume.
+    interrupted or failed attempt are removed first (runs restart from scratch), except for
+    resumable kinds (:data:`RESUMABLE_KINDS`), which continue from them when the run's
+    ``config.json`` is the same spec (another spec there is an error, never overwritten).
     """
     run_dir = Path(run_dir)
     if is_complete(run_dir):
         return read_json(run_dir / SUMMARY)
     if spec.kind not in RUN_KINDS:
         raise ValueError(f"unknown run kind {spec.kind!r}; known: {', '.join(sorted(RUN_KINDS))}")
-    if run_dir.exists():
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True)
-    write_json(run_dir / "config.json", spec.to_dict())
+    config = run_dir / "config.json"
+    if spec.kind in RESUMABLE_KINDS and config.is_file():
+        stored = read_json(config)
+        if _canonical(stored) != _canonical(spec.to_dict()):
+            raise ValueError(
+                f"{run_dir} holds an unfinished run of another spec ({config}); remove the "
+                "directory to start this one there"
+            )
+        (run_dir / FAILED).unlink(missing_ok=True)
+    else:
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        run_dir.mkdir(parents=True)
+        write_json(config, spec.to_dict())
     start = time.perf_counter()
     try:
         metrics = RUN_KINDS[spec.kind](spec, run_dir, progress=progress)

@@ -1,17 +1,20 @@
-"""Sweeps: grids of runs executed by a local process pool, resumable, with an aggregated table.
+"""Sweeps: grids of runs executed by a local process pool or Ray, resumable, with a table.
 
-A sweep directory holds ``sweep.json`` (the list of run specs) and one run directory per run under
-``runs/``. Running a sweep again does only the runs without a ``summary.json``.
+A sweep directory holds ``sweep.json`` (the list of run specs), ``.lock`` (held while a sweep
+runs there) and one run directory per run under ``runs/``. Running a sweep again does only the
+runs without a ``summary.json``; runs that failed (``failed.json``) are rerun only when asked.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import socket
 import sys
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,16 +22,31 @@ from typing import Any
 import numpy as np
 
 from spalp.experiments.io import read_json, write_json
-from spalp.experiments.runs import SUMMARY, RunSpec, execute_run, is_complete
+from spalp.experiments.runs import (
+    FAILED,
+    SUMMARY,
+    RunSpec,
+    execute_run,
+    import_run_kinds,
+    is_complete,
+    is_failed,
+)
 
 __all__ = [
+    "BACKENDS",
+    "LOCK",
+    "SweepLockedError",
     "SweepResult",
     "aggregate",
     "load_summaries",
     "markdown_table",
     "run_sweep",
+    "sweep_lock",
     "teacher_label",
 ]
+
+#: The lock file of a sweep directory.
+LOCK = ".lock"
 
 
 def teacher_label(name: str, options: dict[str, Any]) -> str:
@@ -38,31 +56,101 @@ def teacher_label(name: str, options: dict[str, Any]) -> str:
     return name
 
 
+class SweepLockedError(ValueError):
+    """Another process holds the sweep directory's lock (``<out>/.lock``)."""
+
+
 @dataclass
 class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    specs: every run of the sweep.
+    summaries: the ``summary.json`` of every complete run (this call's and earlier ones).
+    failures: ``(spec, error)`` of the runs that failed, in this call or (not retried) before.
+    skipped: runs already complete before this call.
+    previously_failed: how many of ``failures`` are earlier failures that were not retried.
+    """
+
     specs: list[RunSpec]
     summaries: list[dict[str, Any]]
     failures: list[tuple[RunSpec, str]]
     skipped: int
+    previously_failed: int = 0
 
     @property
     def ok(self) -> bool:
         return not self.failures
 
 
+@contextmanager
+def sweep_lock(out: str | Path) -> Iterator[Path]:
+    """Hold an exclusive ``flock`` on ``<out>/.lock`` for the duration of the block.
+
+    The kernel releases the lock when its last holder dies (SIGKILL included), so a killed sweep
+    leaves no stale lock. Worker processes forked by the local pool share the lock and (on Linux)
+    are killed with the sweep (see :func:`_die_with_parent`), so a restarted sweep never races
+    orphans of a killed one. Raises :class:`SweepLockedError` at once when another process holds
+    it.
+    """
+    import fcntl
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "unknown"
+            raise SweepLockedError(
+                f"sweep directory {out} is in use by another sweep ({holder}); wait for it to "
+                "finish, or use another --out directory (the lock goes away when that process "
+                "and its workers exit, even when they are killed)"
+            ) from None
+        # Who holds it, for the message above (informative only: the flock is the lock).
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
+        yield path
+    finally:
+        os.close(fd)  # closing the last descriptor releases the flock
+
+
+def _die_with_parent() -> None:
+    """Pool initializer: ask Linux to SIGKILL this worker when the sweep process dies."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        return
+    if os.getppid() == 1:  # the parent died before prctl took effect
+        os._exit(1)
+
+
 def _worker(spec_dict: dict[str, Any], run_dir: str) -> dict[str, Any]:
     # Importing the kinds registers them in the (possibly fresh) worker process.
-    import spalp.experiments.toy  # noqa: F401
-
+    import_run_kinds()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     return execute_run(RunSpec.from_dict(spec_dict), run_dir)
 
 
-def default_jobs() -> int:
+def default_jobs(cpus_per_run: float = 1) -> int:
+    """Worker processes for the local pool: usable cores // CPUs per run (at least 1)."""
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:
-        return max(1, os.cpu_count() or 1)
+        cores = os.cpu_count() or 1
+    return max(1, int(cores // max(float(cpus_per_run), 1e-9)))
+
+
+BACKENDS = ("local", "ray")
 
 
 def run_sweep(
@@ -71,55 +159,158 @@ def run_sweep(
     *,
     jobs: int | None = None,
     progress: bool = True,
+    backend: str = "local",
+    retry_failed: bool = False,
+    resources: dict[str, float] | None = None,
+    ray_options: dict[str, Any] | None = None,
 ) -> SweepResult:
-    """Execute every run of ``specs`` not yet complete under ``out/runs``; gather all summaries."""
+    """Execute every run of ``specs`` not yet complete under ``out/runs``; gather all summaries.
+
+    Parameters
+    ----------
+    specs: the runs (their ``relpath`` must differ).
+    out: the sweep directory; ``sweep.json`` lists its runs, ``runs/<relpath>`` holds each run.
+    jobs: local backend: worker processes (default: cores // ``resources["cpus"]``); Ray backend:
+        CPUs of a local Ray instance started here (default: all).
+    progress: show a progress bar (runs done, ETA) when tqdm is installed.
+    backend: ``"local"`` (process pool) or ``"ray"`` (Ray tasks, the ``ray`` extra).
+    retry_failed: rerun the runs whose last attempt failed (``failed.json``); by default they
+        are not rerun and are reported again as failures.
+    resources: per run, ``{"cpus": float, "gpus": float}`` (Ray: the tasks' ``num_cpus`` /
+        ``num_gpus``; local: only ``cpus`` counts, to size the pool).
+    ray_options: Ray backend: ``{"address": ..., "transfer": "return" | "shared"}``, see
+        :func:`spalp.experiments.ray_backend.run_ray`.
+
+    A second sweep on the same ``out`` while this one runs raises :class:`SweepLockedError`.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    resources = _check_resources(resources)
     out = Path(out)
     specs = list(specs)
     paths = [spec.relpath for spec in specs]
     dupes = {p for p in paths if paths.count(p) > 1}
     if dupes:
         raise ValueError(f"sweep has runs with the same labels and seed: {sorted(map(str, dupes))}")
-    out.mkdir(parents=True, exist_ok=True)
+    with sweep_lock(out):
+        return _run_locked(
+            specs, paths, out, jobs, progress, backend, retry_failed, resources, ray_options or {}
+        )
+
+
+def _check_resources(resources: dict[str, float] | None) -> dict[str, float]:
+    res = {"cpus": 1.0, "gpus": 0.0}
+    for key, value in (resources or {}).items():
+        if key not in res:
+            raise ValueError(f"unknown resource {key!r}; allowed: cpus, gpus")
+        if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
+            raise ValueError(f"resource {key} must be a number >= 0, got {value!r}")
+        res[key] = float(value)
+    if res["cpus"] <= 0:
+        raise ValueError(f"resource cpus must be > 0, got {res['cpus']:g}")
+    return res
+
+
+def _run_locked(
+    specs: list[RunSpec],
+    paths: list[Path],
+    out: Path,
+    jobs: int | None,
+    progress: bool,
+    backend: str,
+    retry_failed: bool,
+    resources: dict[str, float],
+    ray_options: dict[str, Any],
+) -> SweepResult:
     # sweep.json lists every run ever asked for in this directory (re-runs may extend a sweep).
     sweep_file = out / "sweep.json"
     listing = {str(p): s.to_dict() for s, p in zip(specs, paths, strict=True)}
     if sweep_file.exists():
-        old = read_json(sweep_file).get("runs", {})
+        try:
+            old = read_json(sweep_file).get("runs", {})
+        except ValueError:
+            old = {}  # unreadable (not ours): rewritten from this sweep's runs
         listing = {**old, **listing} if isinstance(old, dict) else listing
     write_json(sweep_file, {"runs": listing})
 
     todo = [(s, out / "runs" / p) for s, p in zip(specs, paths, strict=True)]
-    pending = [(s, d) for s, d in todo if not is_complete(d)]
-    skipped = len(todo) - len(pending)
     failures: list[tuple[RunSpec, str]] = []
-    jobs = default_jobs() if jobs is None else max(1, int(jobs))
-    bar = _bar(len(todo), skipped, progress)
-    if pending:
-        if jobs == 1:
-            for spec, run_dir in pending:
-                try:
-                    execute_run(spec, run_dir)
-                except Exception as exc:
-                    failures.append((spec, repr(exc)))
-                _tick(bar)
+    pending = []
+    skipped = 0
+    for spec, run_dir in todo:
+        if is_complete(run_dir):
+            skipped += 1
+        elif is_failed(run_dir) and not retry_failed:
+            failures.append((spec, f"failed before (not retried): {_failed_error(run_dir)}"))
         else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = {
-                    pool.submit(_worker, spec.to_dict(), str(run_dir)): spec
-                    for spec, run_dir in pending
-                }
-                remaining = set(futures)
-                while remaining:
-                    done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
-                    for fut in done:
-                        exc = fut.exception()
-                        if exc is not None:
-                            failures.append((futures[fut], repr(exc)))
-                        _tick(bar)
-    if bar is not None:
-        bar.close()
+            pending.append((spec, run_dir))
+    previously_failed = len(failures)
+    bar = _bar(len(todo), skipped + previously_failed, progress)
+    try:
+        if not pending:
+            pass
+        elif backend == "ray":
+            from spalp.experiments.ray_backend import run_ray
+
+            failures += run_ray(
+                pending, out, jobs=jobs, resources=resources, tick=lambda: _tick(bar),
+                **ray_options,
+            )  # fmt: skip
+        else:
+            failures += _run_local(pending, jobs, resources, bar)
+    finally:
+        if bar is not None:
+            bar.close()
     summaries = [read_json(d / SUMMARY) for _, d in todo if is_complete(d)]
-    return SweepResult(specs=specs, summaries=summaries, failures=failures, skipped=skipped)
+    return SweepResult(
+        specs=specs,
+        summaries=summaries,
+        failures=failures,
+        skipped=skipped,
+        previously_failed=previously_failed,
+    )
+
+
+def _failed_error(run_dir: Path) -> str:
+    try:
+        return str(read_json(run_dir / FAILED).get("error", "?"))
+    except ValueError:
+        return f"unreadable {run_dir / FAILED}"
+
+
+def _run_local(
+    pending: list[tuple[RunSpec, Path]],
+    jobs: int | None,
+    resources: dict[str, float],
+    bar: Any,
+) -> list[tuple[RunSpec, str]]:
+    failures: list[tuple[RunSpec, str]] = []
+    jobs = default_jobs(resources["cpus"]) if jobs is None else int(jobs)
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if jobs == 1:
+        for spec, run_dir in pending:
+            try:
+                execute_run(spec, run_dir)
+            except Exception as exc:
+                failures.append((spec, repr(exc)))
+            _tick(bar)
+        return failures
+    workers = min(jobs, len(pending))
+    with ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent) as pool:
+        futures = {
+            pool.submit(_worker, spec.to_dict(), str(run_dir)): spec for spec, run_dir in pending
+        }
+        remaining = set(futures)
+        while remaining:
+            done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+            for fut in done:
+                exc = fut.exception()
+                if exc is not None:
+                    # A dead worker (BrokenProcessPool) leaves no failed.json: redone next time.
+                    failures.append((futures[fut], repr(exc)))
+                _tick(bar)
+    return failures
 
 
 def _bar(total: int, initial: int, enabled: bool):

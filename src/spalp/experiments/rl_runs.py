@@ -1,0 +1,153 @@
+"""RL run kinds for sweeps: ``"stump-tracks"`` and ``"ball-catching"`` call ``spalp.rl.train``.
+
+A run of an RL kind is a :class:`~spalp.experiments.runs.RunSpec` whose
+
+- ``kind`` is the training profile name (see :mod:`spalp.rl.profiles`),
+- ``episodes`` is the run's length in **env steps** (the ``steps`` of ``train``),
+- ``env`` is the training config's ``[env]`` section (``max_episode_steps``, ``kwargs``),
+- ``teacher`` is ``{"name", "options"}``: ``reward_bound`` goes to ``train(reward_bound=...)``,
+  the other options to the config's ``[teacher.<name>]`` section,
+- ``options`` holds ``eval_every`` (env steps between test-set evaluations; default: a tenth of
+  the run), ``n_envs`` (default 1), ``vec_env`` (``"dummy"`` or ``"subproc"``) and ``config``
+  (the other sections of the training config: ``sac``, ``evaluation``, ``checkpoint``,
+  ``logging``, ``teacher``; see :mod:`spalp.rl.config`).
+
+The training writes its own run directory into ``RUN_DIR/train`` (``run.json``,
+``evaluation.csv``, checkpoints, TensorBoard logs). The kinds are *resumable*: a run interrupted
+part-way (killed sweep) continues from its newest checkpoint with ``train(..., resume=True)``.
+The summary holds the final and best % mastered of the test set and the final mean test return.
+Nothing heavy is imported until a run starts.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+from spalp.experiments.runs import RunSpec, register_run_kind
+
+__all__ = ["RL_KINDS", "RL_OPTION_KEYS", "check_rl_spec", "rl_summary", "run_rl", "train_kwargs"]
+
+#: The RL run kinds (training profile names).
+RL_KINDS = ("stump-tracks", "ball-catching")
+#: Allowed keys of ``RunSpec.options`` for RL kinds.
+RL_OPTION_KEYS = ("eval_every", "n_envs", "vec_env", "config")
+#: Allowed keys of ``RunSpec.env`` for RL kinds (the training config's ``[env]`` section).
+RL_ENV_KEYS = ("max_episode_steps", "kwargs")
+#: Sub-directory of the run directory that the training writes.
+TRAIN_DIR = "train"
+
+
+def train_kwargs(spec: RunSpec, run_dir: str | Path, *, progress: bool = False) -> dict[str, Any]:
+    """The keyword arguments of :func:`spalp.rl.train.train` for ``spec`` (``resume`` excluded)."""
+    check_rl_spec(spec, validate_config=False)
+    config: dict[str, Any] = copy.deepcopy(dict(spec.options.get("config", {})))
+    if spec.env:
+        config["env"] = {**config.get("env", {}), **copy.deepcopy(spec.env)}
+    options = dict(spec.teacher.get("options", {}))
+    reward_bound = options.pop("reward_bound", None)
+    name = spec.teacher["name"]
+    if options:
+        teacher_cfg = dict(config.get("teacher", {}))
+        teacher_cfg[name] = {**teacher_cfg.get(name, {}), **options}
+        config["teacher"] = teacher_cfg
+    steps = int(spec.episodes)
+    return {
+        "env_id": spec.kind,
+        "teacher_name": name,
+        "steps": steps,
+        "eval_every": int(spec.options.get("eval_every", max(1, steps // 10))),
+        "n_envs": int(spec.options.get("n_envs", 1)),
+        "seed": int(spec.seed),
+        "out": Path(run_dir) / TRAIN_DIR,
+        "reward_bound": None if reward_bound is None else float(reward_bound),
+        "config": config,
+        "vec_env": str(spec.options.get("vec_env", "dummy")),
+        "progress": progress,
+    }
+
+
+def check_rl_spec(spec: RunSpec, *, validate_config: bool = True) -> None:
+    """Raise ``ValueError`` on unknown option / env keys or a bad training config of ``spec``."""
+    unknown = set(spec.options) - set(RL_OPTION_KEYS)
+    if unknown:
+        raise ValueError(
+            f"unknown option(s) {', '.join(sorted(unknown))} for a {spec.kind} run; "
+            f"allowed: {', '.join(RL_OPTION_KEYS)}"
+        )
+    unknown = set(spec.env) - set(RL_ENV_KEYS)
+    if unknown:
+        raise ValueError(
+            f"unknown env option(s) {', '.join(sorted(unknown))} for a {spec.kind} run; "
+            f"allowed: {', '.join(RL_ENV_KEYS)} (the training config's [env] section)"
+        )
+    for key in ("eval_every", "n_envs"):
+        value = spec.options.get(key, 1)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{key} must be a positive integer, got {value!r}")
+    if spec.options.get("vec_env", "dummy") not in ("dummy", "subproc"):
+        raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {spec.options['vec_env']!r}")
+    if not isinstance(spec.options.get("config", {}), dict):
+        raise ValueError(f"config must be a table of training config sections, got "
+                         f"{spec.options['config']!r}")  # fmt: skip
+    if validate_config:
+        from spalp.rl.config import load_config
+        from spalp.rl.profiles import get_profile
+
+        get_profile(spec.kind)  # ValueError naming the known profiles
+        load_config(train_kwargs(spec, ".")["config"])  # ValueError on unknown sections / keys
+
+
+def run_rl(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str, Any]:
+    """Train (or resume training) the run of ``spec`` in ``run_dir/train``; return its metrics."""
+    try:
+        from spalp.rl.train import RUN_FILE, train
+    except ImportError as exc:  # spalp.rl or its extra is missing
+        raise RuntimeError(
+            f"{spec.kind} runs need spalp.rl and the 'rl' extra (pip install 'spalp[rl]'): {exc}"
+        ) from exc
+    kwargs = train_kwargs(spec, run_dir, progress=progress)
+    # A run.json there means an earlier attempt started: continue from its newest checkpoint.
+    resume = (kwargs["out"] / RUN_FILE).is_file()
+    train(**kwargs, resume=resume)
+    return rl_summary(kwargs["out"])
+
+
+def rl_summary(train_dir: str | Path) -> dict[str, Any]:
+    """Metrics of a training run directory, from its ``evaluation.csv``.
+
+    ``final_mastered`` / ``best_mastered``: % of the test set mastered at the last / best
+    evaluation (percent, 0..100); ``final_mean_return``: mean test return at the last evaluation;
+    ``final_step``: env steps at the last evaluation; ``n_evaluations``.
+    """
+    path = Path(train_dir) / "evaluation.csv"
+    if not path.is_file():
+        raise RuntimeError(f"the training wrote no {path}; cannot summarise the run")
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise RuntimeError(f"{path} holds no evaluation row")
+    last = rows[-1]
+    returns = [float(v) for k, v in last.items() if k.startswith("return_")]
+    return {
+        "final_mastered": float(last["percent_mastered"]),
+        "best_mastered": max(float(r["percent_mastered"]) for r in rows),
+        "final_mean_return": float(sum(returns) / len(returns)) if returns else math.nan,
+        "final_step": int(float(last["step"])),
+        "n_evaluations": len(rows),
+    }
+
+
+@register_run_kind("stump-tracks", resumable=True)
+def run_stump_tracks(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str, Any]:
+    """SAC with a teacher on Stump Tracks (profile ``stump-tracks``)."""
+    return run_rl(spec, run_dir, progress=progress)
+
+
+@register_run_kind("ball-catching", resumable=True)
+def run_ball_catching(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str, Any]:
+    """SAC with a teacher on ball catching (profile ``ball-catching``, once registered)."""
+    return run_rl(spec, run_dir, progress=progress)
