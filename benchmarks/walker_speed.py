@@ -15,8 +15,10 @@ and the range over ``--reps`` repetitions for
 
 and the ratio of each StumpTracks median to the baseline median.
 
-Further sections (e.g. SAC training speed with a teacher) are meant to be added as functions
-``section_<name>(args) -> None`` registered in ``SECTIONS``; ``--sections`` picks which run.
+Section 2 ("sac"): SAC training steps/s (the reference settings: batch 1000, [400, 300], one
+gradient step per 10 env steps, 2 envs, one torch thread) with the ALP-GMM or SPALP teacher in the
+loop against no teacher (each worker draws its own uniform task), and the teacher's cost in
+percent. ``--sections env`` or ``--sections sac`` runs one of them.
 """
 
 from __future__ import annotations
@@ -95,13 +97,92 @@ def section_env(args: argparse.Namespace) -> None:
         )
 
 
-SECTIONS: dict[str, Callable[[argparse.Namespace], None]] = {"env": section_env}
+def _sac_steps_per_second(with_teacher: str | None, steps: int, seed: int) -> float:
+    """SAC (reference settings, 1 gradient step per 10 env steps) training steps/s on 2 envs."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    import spalp.envs  # noqa: F401
+    from spalp.envs.stump_tracks import StumpTracksEnv
+    from spalp.rl.vec import make_curriculum_vec_env
+    from spalp.teachers import make
+
+    torch.set_num_threads(1)
+    space = StumpTracksEnv.TASK_SPACE
+    n_envs = 2
+    if with_teacher is None:
+        # No teacher: each worker draws its own uniform task at every reset.
+        class UniformTasks(gym.Wrapper):
+            def __init__(self, env, rng):
+                super().__init__(env)
+                self._rng = rng
+
+            def reset(self, *, seed=None, options=None):
+                return self.env.reset(seed=seed, options={"task": space.sample_uniform(self._rng)})
+
+        fns = [
+            (lambda i=i: UniformTasks(gym.make("spalp/StumpTracks-v0"), np.random.default_rng(i)))
+            for i in range(n_envs)
+        ]
+        venv = DummyVecEnv(fns)
+    else:
+        options = {"reward_range": (-150.0, 350.0)} if with_teacher != "random" else {}
+        if with_teacher == "spalp":
+            options["reward_bound"] = -0.1
+        teacher = make(with_teacher, space, seed=seed, **options)
+        venv = make_curriculum_vec_env("spalp/StumpTracks-v0", teacher, n_envs=n_envs, seed=seed)
+    model = SAC(
+        "MlpPolicy",
+        venv,
+        learning_rate=1e-3,
+        buffer_size=200_000,
+        batch_size=1000,
+        ent_coef=0.005,
+        learning_starts=1000,
+        train_freq=(10, "step"),
+        gradient_steps=n_envs,
+        policy_kwargs={"net_arch": [400, 300]},
+        seed=seed,
+        device="cpu",
+    )
+    start = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    elapsed = time.perf_counter() - start
+    venv.close()
+    return steps / elapsed
+
+
+def section_sac(args: argparse.Namespace) -> None:
+    """SAC training steps/s with a curriculum teacher (SPALP, ALP-GMM) against none."""
+    cases = {"no teacher (uniform tasks)": None, "alp-gmm": "alp-gmm", "spalp": "spalp"}
+    steps = max(args.sac_steps, 2000)
+    results: dict[str, list[float]] = {name: [] for name in cases}
+    for rep in range(args.sac_reps):
+        for name, teacher in cases.items():
+            results[name].append(_sac_steps_per_second(teacher, steps, seed=rep))
+    base = statistics.median(results["no teacher (uniform tasks)"])
+    print(f"== sac: SAC training steps/s ({steps} steps x {args.sac_reps} reps, 2 envs, 1 thread)")
+    print(f"{'case':<30} {'median':>9} {'min':>9} {'max':>9} {'teacher cost':>13}")
+    for name, values in results.items():
+        med = statistics.median(values)
+        print(
+            f"{name:<30} {med:>9.1f} {min(values):>9.1f} {max(values):>9.1f} "
+            f"{100 * (base / med - 1):>12.1f}%"
+        )
+
+
+SECTIONS: dict[str, Callable[[argparse.Namespace], None]] = {"env": section_env, "sac": section_sac}
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Stump Tracks walker speed benchmark")
     parser.add_argument("--steps", type=int, default=5000, help="env steps per repetition")
     parser.add_argument("--reps", type=int, default=5, help="repetitions per case")
+    parser.add_argument("--sac-steps", type=int, default=6000, help="SAC steps per repetition")
+    parser.add_argument("--sac-reps", type=int, default=3, help="SAC repetitions per case")
     parser.add_argument(
         "--sections",
         nargs="+",
