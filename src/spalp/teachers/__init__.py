@@ -7,6 +7,8 @@
 >>> teacher.update(task, reward=12.5)
 """
 
+import os
+
 from spalp.teachers.alp_gmm import ALPGMM
 from spalp.teachers.base import STATE_FORMAT_VERSION, Teacher, TeacherStateError
 from spalp.teachers.random import RandomTeacher
@@ -30,6 +32,6 @@ __all__ = [
 ]
 
 
-def load(path):
+def load(path: str | os.PathLike[str]) -> Teacher:
     """Rebuild any teacher from a state file written by ``Teacher.save``."""
     return Teacher.load(path)
