@@ -1,4 +1,4 @@
-"""The ``spalp`` command line: toy runs, the Table 1 reproduction, plots, RL training."""
+"""The ``spalp`` command line: toy runs, sweeps, the Table 1 reproduction, plots, RL training."""
 
 from __future__ import annotations
 
@@ -50,6 +50,11 @@ def _report_failures(result) -> int:
     print(f"\n{len(result.failures)} run(s) failed:", file=sys.stderr)
     for spec, err in result.failures:
         print(f"  {spec.relpath}: {err}", file=sys.stderr)
+    print(
+        "tracebacks: runs/<run>/failed.json; rerunning the same command keeps them failed, "
+        "'spalp sweep ... --retry-failed' (or deleting a failed.json) reruns them",
+        file=sys.stderr,
+    )
     return 1
 
 
@@ -97,14 +102,97 @@ def _plot(path: Path) -> list[Path]:
 
 
 def _cmd_results(args: argparse.Namespace) -> int:
+    if not Path(args.dir).is_dir():
+        print(f"error: {args.dir} is not a directory", file=sys.stderr)
+        return 2
+    try:
+        import pandas  # noqa: F401
+    except ImportError:
+        if args.csv or args.runs_csv or args.by:
+            raise ValueError(
+                "--csv, --runs-csv and --by need pandas: pip install 'spalp[results]'"
+            ) from None
+        return _results_without_pandas(args)
+    from spalp.experiments.results import (
+        DEFAULT_BY,
+        aggregate_results,
+        format_table,
+        load_results,
+        metric_columns,
+    )
+
+    df = load_results(args.dir)
+    if args.runs_csv:
+        df.to_csv(args.runs_csv, index=False)
+    metrics = args.metric
+    if metrics is None:
+        available = metric_columns(df)
+        metrics = ["final_mastered"] if "final_mastered" in available else available
+    by = args.by or list(DEFAULT_BY)
+    agg = aggregate_results(df, by=by, metrics=metrics)
+    if args.csv:
+        agg.to_csv(args.csv, index=False)
+    print(format_table(agg, metrics, by), end="")
+    counts = df["status"].value_counts().to_dict()
+    print(
+        f"\n{len(df)} runs: {counts.get('ok', 0)} finished, {counts.get('failed', 0)} failed, "
+        f"{counts.get('unfinished', 0)} unfinished"
+    )
+    for path in (args.csv, args.runs_csv):
+        if path:
+            print(f"wrote {path}")
+    return 0
+
+
+def _results_without_pandas(args: argparse.Namespace) -> int:
     from spalp.experiments.sweep import aggregate, load_summaries, markdown_table
 
     summaries = load_summaries(args.dir)
     if not summaries:
         print(f"error: no finished runs (summary.json) under {args.dir}", file=sys.stderr)
         return 2
-    print(markdown_table(aggregate(summaries, args.metric)), end="")
+    for metric in args.metric or ["final_mastered"]:
+        print(markdown_table(aggregate(summaries, metric), metric), end="")
     return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from spalp.experiments.config import load_sweep_config
+    from spalp.experiments.sweep import aggregate, markdown_table, run_sweep
+
+    cfg = load_sweep_config(args.config)
+    out = args.out or cfg.out
+    if out is None:
+        raise ValueError("give an output directory with --out (or 'out' in the config file)")
+    backend = args.backend or cfg.backend
+    ray_options = dict(cfg.ray)
+    if args.address is not None:
+        ray_options["address"] = args.address
+    if args.transfer is not None:
+        ray_options["transfer"] = args.transfer
+    if backend != "ray" and (args.address is not None or args.transfer is not None):
+        raise ValueError("--address and --transfer apply to --backend ray only")
+    start = time.perf_counter()
+    result = run_sweep(
+        cfg.specs,
+        out,
+        jobs=args.jobs if args.jobs is not None else cfg.jobs,
+        progress=not args.quiet,
+        backend=backend,
+        retry_failed=args.retry_failed,
+        resources=cfg.resources,
+        ray_options=ray_options if backend == "ray" else None,
+    )
+    wall = time.perf_counter() - start
+    if result.summaries:
+        table = markdown_table(aggregate(result.summaries))
+        Path(out, "table.md").write_text(table, encoding="utf-8")
+        print(table, end="")
+    print(
+        f"\n{len(result.summaries)}/{len(result.specs)} runs finished in {out} "
+        f"({result.skipped} already done, {wall:.1f} s, backend {backend})"
+    )
+    return _report_failures(result)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -147,9 +235,39 @@ def build_parser() -> argparse.ArgumentParser:
     t1.add_argument("--quiet", action="store_true")
     t1.set_defaults(func=_cmd_table1)
 
-    res = sub.add_parser("results", help="aggregated table of the finished runs under a directory")
+    sw = sub.add_parser(
+        "sweep", help="a grid of runs (toy or RL) from a config file, local pool or Ray"
+    )
+    sw.add_argument("config", help="sweep config (TOML/YAML/JSON), see docs/sweeps.md")
+    sw.add_argument("--backend", choices=["local", "ray"], help="default: the config's, or local")
+    sw.add_argument(
+        "--address", help="Ray cluster: 'auto' or 'ray://host:10001' (default: a local instance)"
+    )
+    sw.add_argument(
+        "--transfer",
+        choices=["return", "shared"],
+        help="Ray: tasks return the run files to the driver (default), or write a shared --out",
+    )
+    sw.add_argument(
+        "--jobs", type=int, help="local: worker processes; ray: CPUs of a local instance"
+    )
+    sw.add_argument("--out", help="sweep directory (default: the config's 'out')")
+    sw.add_argument(
+        "--retry-failed", action="store_true", help="rerun runs that failed before (failed.json)"
+    )
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
+
+    res = sub.add_parser("results", help="table of the runs under a sweep directory")
     res.add_argument("dir")
-    res.add_argument("--metric", default="final_mastered")
+    res.add_argument(
+        "--metric", nargs="+", help="metric column(s) (default final_mastered, else all)"
+    )
+    res.add_argument(
+        "--by", nargs="+", help="grouping columns (default: kind env teacher), e.g. env.growth"
+    )
+    res.add_argument("--csv", help="write the aggregated table (mean, se, n) to this CSV file")
+    res.add_argument("--runs-csv", help="write the per-run table to this CSV file")
     res.set_defaults(func=_cmd_results)
 
     for module, fns in (
