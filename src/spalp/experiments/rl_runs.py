@@ -90,15 +90,34 @@ def check_rl_spec(spec: RunSpec, *, validate_config: bool = True) -> None:
             raise ValueError(f"{key} must be a positive integer, got {value!r}")
     if spec.options.get("vec_env", "dummy") not in ("dummy", "subproc"):
         raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {spec.options['vec_env']!r}")
-    if not isinstance(spec.options.get("config", {}), dict):
-        raise ValueError(f"config must be a table of training config sections, got "
-                         f"{spec.options['config']!r}")  # fmt: skip
+    config = spec.options.get("config", {})
+    if not isinstance(config, dict):
+        raise ValueError(f"config must be a table of training config sections, got {config!r}")
+    for section in ("teacher", "env"):
+        if section in config:
+            where = "the teachers' entries" if section == "teacher" else "the sweep's [env] table"
+            raise ValueError(
+                f"the training config's [{section}] section is set by the sweep: put its options "
+                f"in {where} instead"
+            )
     if validate_config:
-        from spalp.rl.config import load_config
+        from spalp.rl.config import load_config, resolve_config
         from spalp.rl.profiles import get_profile
 
-        get_profile(spec.kind)  # ValueError naming the known profiles
-        load_config(train_kwargs(spec, ".")["config"])  # ValueError on unknown sections / keys
+        profile = get_profile(spec.kind)  # ValueError naming the known profiles
+        kwargs = train_kwargs(spec, ".")
+        user = load_config(kwargs["config"])  # ValueError on unknown sections / keys
+        _check_teacher(profile, kwargs, resolve_config(profile.sac, user))
+
+
+def _check_teacher(profile: Any, kwargs: dict[str, Any], cfg: dict[str, Any]) -> None:
+    """Build the run's teacher as the training will, so bad options fail before the sweep."""
+    try:
+        from spalp.rl.train import _make_teacher, _teacher_options
+    except ImportError:  # the training module moved: its own checks run at the start of the run
+        return
+    options = _teacher_options(profile, kwargs["teacher_name"], kwargs["reward_bound"], cfg)
+    _make_teacher(profile, kwargs["teacher_name"], options, kwargs["seed"])
 
 
 def run_rl(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str, Any]:
