@@ -1,10 +1,17 @@
-"""Generate (or check) the fixed Stump Tracks test set stored in ``spalp/data``.
+"""Generate (or check) the fixed test sets stored in ``spalp/data``.
 
-    python scripts/make_test_set.py          # (re)write src/spalp/data/stump_tracks_test_set.json
-    python scripts/make_test_set.py --check  # exit 1 if the stored file differs from a fresh draw
+    python scripts/make_test_set.py          # (re)write all test set files
+    python scripts/make_test_set.py --check  # exit 1 if a stored file differs from a fresh draw
+    python scripts/make_test_set.py --only stump-tracks   # one profile's files
 
-50 tasks drawn uniformly over the Stump Tracks task space ([0, 3] x [0, 6]) with
-``spalp.rl.evaluation.draw_test_set(space, 50, STUMP_TRACKS_SEED)``: height first, then spacing.
+- ``stump_tracks_test_set.json``: 50 tasks drawn uniformly over the Stump Tracks task space
+  ([0, 3] x [0, 6]) with ``spalp.rl.evaluation.draw_test_set(space, 50, STUMP_TRACKS_SEED)``:
+  height first, then spacing.
+- ``ball_catching_target_test_set.json``: 200 contexts ``(phi, r, d)`` from the target
+  distribution mu(c), ``sample_target_context(numpy.random.default_rng(BALL_CATCHING_TARGET_SEED),
+  200)`` (clipped Gaussian; needs MuJoCo, as it imports ``spalp.envs.ball_catching``).
+- ``ball_catching_uniform_test_set.json``: 200 contexts uniform over the context box,
+  ``draw_test_set(TASK_SPACE, 200, BALL_CATCHING_UNIFORM_SEED)`` (the SPALP paper's "random tasks").
 """
 
 from __future__ import annotations
@@ -12,28 +19,30 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
-from spalp.rl.evaluation import STUMP_TRACKS_SEED, draw_test_set
+import numpy as np
+
+from spalp.rl.evaluation import (
+    BALL_CATCHING_TARGET_SEED,
+    BALL_CATCHING_UNIFORM_SEED,
+    STUMP_TRACKS_SEED,
+    draw_test_set,
+)
 from spalp.rl.profiles import get_profile
+from spalp.tasks import TaskSpace
 
-OUT = Path(__file__).resolve().parents[1] / "src" / "spalp" / "data" / "stump_tracks_test_set.json"
-N_TASKS = 50
+DATA = Path(__file__).resolve().parents[1] / "src" / "spalp" / "data"
 
 
-def build() -> str:
-    """The JSON text of the test set file."""
-    space = get_profile("stump-tracks").task_space
-    tasks = draw_test_set(space, N_TASKS, STUMP_TRACKS_SEED)
+def _document(name: str, description: str, seed: int, space: TaskSpace, tasks: np.ndarray) -> str:
+    """The JSON text of one test set file (one task per line)."""
     doc = {
-        "name": "stump-tracks",
-        "description": (
-            f"{N_TASKS} Stump Tracks test tasks drawn uniformly over the task space with "
-            "numpy.random.default_rng(seed).random((n, 2)) mapped to the box; each task is "
-            "[stump_height, obstacle_spacing] (height first, then spacing)"
-        ),
+        "name": name,
+        "description": description,
         "generated_by": "scripts/make_test_set.py",
-        "seed": STUMP_TRACKS_SEED,
+        "seed": seed,
         "task_space": space.to_dict(),
     }
     head = json.dumps(doc, indent=1)[:-2]  # without the closing brace
@@ -41,18 +50,77 @@ def build() -> str:
     return f'{head},\n "tasks": [\n{rows}\n ]\n}}\n'
 
 
+def stump_tracks() -> dict[str, str]:
+    """``{file name: JSON text}`` of the walker's test set."""
+    n = 50
+    space = get_profile("stump-tracks").task_space
+    tasks = draw_test_set(space, n, STUMP_TRACKS_SEED)
+    text = _document(
+        "stump-tracks",
+        f"{n} Stump Tracks test tasks drawn uniformly over the task space with "
+        "numpy.random.default_rng(seed).random((n, 2)) mapped to the box; each task is "
+        "[stump_height, obstacle_spacing] (height first, then spacing)",
+        STUMP_TRACKS_SEED,
+        space,
+        tasks,
+    )
+    return {"stump_tracks_test_set.json": text}
+
+
+def ball_catching() -> dict[str, str]:
+    """``{file name: JSON text}`` of the two ball-catching test sets."""
+    from spalp.envs.ball_catching import TASK_SPACE, sample_target_context
+
+    n = 200
+    target = sample_target_context(np.random.default_rng(BALL_CATCHING_TARGET_SEED), n)
+    uniform = draw_test_set(TASK_SPACE, n, BALL_CATCHING_UNIFORM_SEED)
+    return {
+        "ball_catching_target_test_set.json": _document(
+            "ball-catching-target",
+            f"{n} ball-catching contexts [phi, r, d] from the target distribution mu(c): "
+            "spalp.envs.ball_catching.sample_target_context(numpy.random.default_rng(seed), n) "
+            "(independent Gaussians, mean (0.3375 pi, 0.85, 2.375), variances (0.2 pi, 0.15, 1.0), "
+            "clipped to the bounds)",
+            BALL_CATCHING_TARGET_SEED,
+            TASK_SPACE,
+            target,
+        ),
+        "ball_catching_uniform_test_set.json": _document(
+            "ball-catching-uniform",
+            f"{n} ball-catching contexts [phi, r, d] drawn uniformly over the context box with "
+            "numpy.random.default_rng(seed).random((n, 3)) mapped to the box (the SPALP paper's "
+            "random tasks)",
+            BALL_CATCHING_UNIFORM_SEED,
+            TASK_SPACE,
+            uniform,
+        ),
+    }
+
+
+BUILDERS: dict[str, Callable[[], dict[str, str]]] = {
+    "stump-tracks": stump_tracks,
+    "ball-catching": ball_catching,
+}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--check", action="store_true", help="verify the stored file only")
+    parser.add_argument("--check", action="store_true", help="verify the stored files only")
+    parser.add_argument("--only", choices=sorted(BUILDERS), help="one profile's test sets")
     args = parser.parse_args()
-    text = build()
-    if args.check:
-        same = OUT.is_file() and OUT.read_text(encoding="utf-8") == text
-        print(f"{OUT}: {'up to date' if same else 'DIFFERS from a fresh draw'}")
-        return 0 if same else 1
-    OUT.write_text(text, encoding="utf-8")
-    print(f"wrote {N_TASKS} tasks to {OUT}")
-    return 0
+    names = [args.only] if args.only else list(BUILDERS)
+    status = 0
+    for profile in names:
+        for file_name, text in BUILDERS[profile]().items():
+            out = DATA / file_name
+            if args.check:
+                same = out.is_file() and out.read_text(encoding="utf-8") == text
+                print(f"{out}: {'up to date' if same else 'DIFFERS from a fresh draw'}")
+                status = status if same else 1
+            else:
+                out.write_text(text, encoding="utf-8")
+                print(f"wrote {out}")
+    return status
 
 
 if __name__ == "__main__":

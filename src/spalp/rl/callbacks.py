@@ -6,8 +6,9 @@
   step counter) with the same step number in their file names; ``latest.json`` is written last and
   names the newest complete checkpoint.
 - :class:`TestSetEvalCallback`: evaluates the policy on a fixed test set every ``eval_every`` env
-  steps, logs ``eval/percent_mastered``, appends the CSV row and then triggers its child callback
-  (the checkpoint), so a checkpoint always follows its evaluation row.
+  steps, logs the result's scalars (``eval/percent_mastered`` for the walker,
+  ``eval/catch_rate_target`` ... for ball catching), appends the CSV row and then triggers its
+  child callback (the checkpoint), so a checkpoint always follows its evaluation row.
 - :class:`ProgressBarCallback`: a tqdm bar with steps/s, episodes and the latest evaluation.
 """
 
@@ -21,10 +22,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
-from spalp.rl.evaluation import EvaluationLog, EvaluationResult
+from spalp.rl.evaluation import EvaluationLog, EvaluationResult, RateLog, SuccessEvaluation
 
 __all__ = [
     "CurriculumCheckpointCallback",
@@ -210,11 +210,12 @@ class TestSetEvalCallback(EventCallback):
     Parameters
     ----------
     evaluate:
-        ``evaluate(model) -> EvaluationResult``.
+        ``evaluate(model) -> EvaluationResult`` (or :class:`~spalp.rl.evaluation.SuccessEvaluation`:
+        anything with ``scalars()`` and ``headline()`` that ``log.append`` takes).
     eval_every:
         Evaluate when the env step count crosses a multiple of it.
     log:
-        The CSV (:class:`spalp.rl.evaluation.EvaluationLog`).
+        The CSV (:class:`spalp.rl.evaluation.EvaluationLog` or ``RateLog``).
     callback_after_eval:
         Called (its ``on_step``) right after each evaluation row is written.
     last_step:
@@ -227,9 +228,9 @@ class TestSetEvalCallback(EventCallback):
 
     def __init__(
         self,
-        evaluate: Callable[[Any], EvaluationResult],
+        evaluate: Callable[[Any], EvaluationResult | SuccessEvaluation],
         eval_every: int,
-        log: EvaluationLog,
+        log: EvaluationLog | RateLog,
         *,
         callback_after_eval: BaseCallback | None = None,
         last_step: int = 0,
@@ -240,16 +241,18 @@ class TestSetEvalCallback(EventCallback):
             raise ValueError(f"eval_every must be a positive integer, got {eval_every!r}")
         self.evaluate_fn, self.eval_every, self.log = evaluate, int(eval_every), log
         self.last_step, self.final = int(last_step), final
-        self.last_result: EvaluationResult | None = None
+        self.last_result: EvaluationResult | SuccessEvaluation | None = None
 
-    def run(self) -> EvaluationResult:
+    def run(self) -> EvaluationResult | SuccessEvaluation:
         """Evaluate now, write the row and trigger the child callback."""
         step = self.num_timesteps
         result = self.evaluate_fn(self.model)
         self.log.append(step, result)
         self.last_result, self.last_step = result, step
-        self.logger.record("eval/percent_mastered", result.percent_mastered)
-        self.logger.record("eval/mean_return", float(np.mean(result.returns)))
+        # The result says what it measured: percent_mastered and mean_return for the walker,
+        # catch_rate_<set> and mean_return_<set> for ball catching.
+        for key, value in result.scalars().items():
+            self.logger.record(f"eval/{key}", float(value))
         self.logger.dump(step)
         self._on_event()
         return result
@@ -265,7 +268,7 @@ class TestSetEvalCallback(EventCallback):
 
 
 class ProgressBarCallback(BaseCallback):
-    """tqdm bar over env steps, with steps/s, the teacher's episode count and the last % mastered.
+    """tqdm bar over env steps, with steps/s, the teacher's episode count and the last evaluation.
 
     Parameters
     ----------
@@ -307,7 +310,7 @@ class ProgressBarCallback(BaseCallback):
         if self.teacher is not None:
             post["episodes"] = int(getattr(self.teacher, "n_episodes_", 0))
         if self.evaluation is not None and self.evaluation.last_result is not None:
-            post["mastered"] = f"{self.evaluation.last_result.percent_mastered:.0f}%"
+            post["eval"] = self.evaluation.last_result.headline()
         if post:
             self.bar.set_postfix(post, refresh=False)
 

@@ -27,10 +27,11 @@ unknown sections or keys are a ``ValueError`` naming the allowed ones::
     kwargs = {}           # gym.make keyword arguments
 
     [evaluation]
-    n_tasks = 50          # evaluate the first n tasks of the test set
+    n_tasks = 50          # evaluate the first n tasks of the test set (of each, if several)
     threshold = 230.0     # "mastered" when the return is above it (default: the profile's)
     max_episode_steps = 2000  # test episode limit (default: the training env's)
-    seed = 0              # test episode i is reset with seed + i
+    seed = 0              # test episode i is reset with seed + i (and seeds stochastic actions)
+    deterministic = true  # mean actions (default: the profile's; ball catching samples actions)
 
     [checkpoint]
     keep_models = 2       # model files kept (the newest); 0 keeps all. Teacher states are all kept
@@ -76,7 +77,13 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "sac": SAC_DEFAULTS,
     "teacher": {},
     "env": {"max_episode_steps": None, "kwargs": {}},
-    "evaluation": {"n_tasks": None, "threshold": None, "max_episode_steps": None, "seed": 0},
+    "evaluation": {
+        "n_tasks": None,
+        "threshold": None,
+        "max_episode_steps": None,
+        "seed": 0,
+        "deterministic": None,
+    },
     "checkpoint": {"keep_models": 2, "save_replay_buffer": False},
     "logging": {"tensorboard": True},
 }
@@ -136,6 +143,9 @@ _SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
         "threshold": (_optional(_is_real), "a number or absent"),
         "max_episode_steps": (_optional(_pos_int), "a positive integer or absent"),
         "seed": (_nonneg_int, "a non-negative integer"),
+        "deterministic": (
+            lambda v: v is None or isinstance(v, bool), "true, false or absent (the profile's)"
+        ),
     },
     "checkpoint": {
         "keep_models": (_nonneg_int, "a non-negative integer (0 keeps all)"),

@@ -1,27 +1,37 @@
 """Training profiles: the environment-specific defaults of ``spalp train``.
 
 A :class:`TrainingProfile` says which Gymnasium id to make, its task space, the return range used
-to normalise teacher rewards, the test set and the mastery threshold of the evaluation, and the SAC
-settings that differ from :data:`spalp.rl.config.SAC_DEFAULTS`. Adding an environment is one entry
-in :data:`PROFILES` (or a call to :func:`register_profile`)::
+to normalise teacher rewards, how the policy is evaluated (the metric and its test sets) and the
+SAC settings that differ from :data:`spalp.rl.config.SAC_DEFAULTS`. Adding an environment is one
+entry in :data:`PROFILES` (or a call to :func:`register_profile`).
 
-    register_profile(TrainingProfile(
-        name="ball-catching", env_id="spalp/BallCatching-v0",
-        task_space=TaskSpace([0.125 * pi, 0.6, 0.75], [0.5 * pi, 1.1, 4.0], names=(...)),
-        reward_range=(lo, hi), test_set="ball_catching_test_set.json", mastery_threshold=...,
-        sac={"learning_starts": 1000, ...}))
+Two metrics exist:
+
+- ``"mastery"`` (the walker): the percentage of the ``test_set`` tasks whose deterministic episode
+  returns more than ``mastery_threshold``;
+- ``"success"`` (ball catching): the percentage of episodes ending with ``info["is_success"]``,
+  over each file of ``test_sets`` (``{name: file}``), logged as ``<rate_name>_<name>``.
+
+Profiles: ``stump-tracks`` and ``ball-catching``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from math import pi
 from types import MappingProxyType
 from typing import Any
 
 from spalp.tasks import TaskSpace
 
-__all__ = ["PROFILES", "TrainingProfile", "get_profile", "register_profile"]
+__all__ = [
+    "BALL_CATCHING_RETURN_RANGE",
+    "PROFILES",
+    "TrainingProfile",
+    "get_profile",
+    "register_profile",
+]
 
 
 @dataclass(frozen=True)
@@ -40,9 +50,11 @@ class TrainingProfile:
         ``(low, high)`` episode returns mapped to teacher rewards 0 and 1 (clipped), passed as the
         ``reward_range`` option of teachers that take one (ALP-GMM, SPALP).
     test_set:
-        File name in ``spalp/data`` of the fixed test set (see :mod:`spalp.rl.evaluation`).
+        ``"mastery"`` metric: file name in ``spalp/data`` of the fixed test set (see
+        :mod:`spalp.rl.evaluation`).
     mastery_threshold:
-        A test task is mastered when its deterministic episode's return is strictly above this.
+        ``"mastery"`` metric: a test task is mastered when its episode's return is strictly above
+        this.
     sac:
         SAC settings overriding :data:`spalp.rl.config.SAC_DEFAULTS` for this env.
     env_kwargs:
@@ -52,23 +64,58 @@ class TrainingProfile:
         config's ``[teacher]`` section and ``--reward-bound`` override them.
     source:
         Where the defaults come from (shown in ``docs/training.md`` and the run's ``run.json``).
+    metric:
+        ``"mastery"`` or ``"success"`` (see the module docstring).
+    test_sets:
+        ``"success"`` metric: ``{set name: file name in spalp/data}``, the first being the main set
+        (the one ``spalp evaluate`` summarises).
+    rate_name:
+        ``"success"`` metric: prefix of the rate columns (``catch_rate`` -> ``catch_rate_target``).
+    deterministic_eval:
+        Evaluate with the mean action (True) or sample actions from the policy (False); the config's
+        ``[evaluation] deterministic`` overrides it.
+    hold_position_init:
+        Zero the actor's mean output layer after building SAC, so that the initial policy's mean
+        action is exactly 0 for every observation (:func:`spalp.rl.train.init_hold_position`). For
+        envs whose zero action means "hold position" and whose action box is symmetric.
     """
 
     name: str
     env_id: str
     task_space: TaskSpace
     reward_range: tuple[float, float]
-    test_set: str
-    mastery_threshold: float
+    test_set: str = ""
+    mastery_threshold: float | None = None
     sac: Mapping[str, Any] = field(default_factory=dict)
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     teacher_options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     source: str = ""
+    metric: str = "mastery"
+    test_sets: Mapping[str, str] = field(default_factory=dict)
+    rate_name: str = "success_rate"
+    deterministic_eval: bool = True
+    hold_position_init: bool = False
 
     def __post_init__(self) -> None:
         lo, hi = self.reward_range
         if not float(lo) < float(hi):
             raise ValueError(f"profile {self.name!r}: reward_range needs low < high, got {lo, hi}")
+        if self.metric == "mastery":
+            if not self.test_set or self.mastery_threshold is None:
+                raise ValueError(
+                    f"profile {self.name!r}: the 'mastery' metric needs test_set and "
+                    "mastery_threshold"
+                )
+        elif self.metric == "success":
+            if not self.test_sets:
+                raise ValueError(
+                    f"profile {self.name!r}: the 'success' metric needs test_sets = {{name: file}}"
+                )
+        else:
+            raise ValueError(
+                f"profile {self.name!r}: metric must be 'mastery' or 'success', got {self.metric!r}"
+            )
+        object.__setattr__(self, "test_sets", MappingProxyType(dict(self.test_sets)))
         object.__setattr__(self, "sac", MappingProxyType(dict(self.sac)))
         object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
         object.__setattr__(
@@ -114,5 +161,51 @@ register_profile(
         # The SPALP paper's walker runs use r_b = -0.1 (its best bound there).
         teacher_options={"spalp": {"reward_bound": -0.1}},
         source="ALP-GMM paper's walker protocol (shared/reference/stump-tracks.md)",
+    )
+)
+
+
+#: Ball catching's return range (``spalp.envs.ball_catching.RETURN_RANGE``, repeated here so that
+#: listing the profiles does not import MuJoCo; a test checks that both agree).
+BALL_CATCHING_RETURN_RANGE = (-35.0, 95.0)
+
+register_profile(
+    TrainingProfile(
+        name="ball-catching",
+        env_id="spalp/BallCatching-v0",
+        task_space=TaskSpace(
+            [0.125 * pi, 0.6, 0.75], [0.5 * pi, 1.1, 4.0], names=("phi", "r", "d")
+        ),
+        reward_range=BALL_CATCHING_RETURN_RANGE,
+        # The original's SAC settings (shared/reference/ball-catching.md); the rest
+        # (tau 0.005, device) are SAC_DEFAULTS'.
+        sac={
+            "learning_rate": 3e-4,
+            "buffer_size": 100_000,
+            "batch_size": 512,
+            "gamma": 0.995,
+            "ent_coef": "auto",
+            "learning_starts": 1000,
+            "train_freq": 1,
+            "gradient_steps": 1,
+            "net_arch": [64, 64, 64],
+            "activation": "tanh",
+        },
+        # Fit rate 200 (SPALP paper, ball catching) for both GMM teachers; SPALP r_b = -0.1 (the
+        # paper's ball-catching value). The original's other ALP-GMM settings (random_ratio 0.3,
+        # max_history 1000) are config options, not defaults (docs/ball_catching.md).
+        teacher_options={
+            "alp-gmm": {"fit_rate": 200},
+            "spalp": {"fit_rate": 200, "reward_bound": -0.1},
+        },
+        source="Klink et al.'s ball catching (shared/reference/ball-catching.md), SPALP paper 3.3",
+        metric="success",
+        test_sets={
+            "target": "ball_catching_target_test_set.json",
+            "uniform": "ball_catching_uniform_test_set.json",
+        },
+        rate_name="catch_rate",
+        deterministic_eval=False,  # the original measured the stochastic policy
+        hold_position_init=True,
     )
 )

@@ -3,7 +3,9 @@
 A run directory holds::
 
     RUN_DIR/run.json          the run's settings (profile, teacher, seed, n_envs, resolved config)
-    RUN_DIR/evaluation.csv    step, percent_mastered, return_00 ... (one row per evaluation)
+    RUN_DIR/evaluation.csv    one row per evaluation: step, percent_mastered, return_00 ... (walker)
+                              or step, catch_rate_target, catch_rate_uniform, mean_return_target,
+                              mean_return_uniform (ball catching; rates in percent)
     RUN_DIR/tb/               TensorBoard event files (SB3's, plus teacher/, curriculum/, eval/)
     RUN_DIR/checkpoints/      model_<step>.zip, teacher_<step>.npz, state_<step>.json, latest.json
 
@@ -26,7 +28,7 @@ from typing import Any
 from spalp.rl.config import load_config, resolve_config
 from spalp.rl.profiles import TrainingProfile, get_profile
 
-__all__ = ["evaluate", "train"]
+__all__ = ["evaluate", "init_hold_position", "train"]
 
 RUN_FILE = "run.json"
 EVAL_FILE = "evaluation.csv"
@@ -103,33 +105,106 @@ def _make_env(profile: TrainingProfile, kwargs: dict[str, Any]) -> Any:
     return gym.make(profile.env_id, **kwargs)
 
 
-def _evaluator(profile: TrainingProfile, cfg: dict[str, Any]) -> tuple[Any, int]:
-    """``(evaluate(model) -> EvaluationResult, number of test tasks)``."""
-    from spalp.rl.evaluation import evaluate_tasks, load_test_set
+def _test_tasks(name: str, n: int | None, profile: TrainingProfile) -> Any:
+    from spalp.rl.evaluation import load_test_set
 
-    tasks, _ = load_test_set(profile.test_set)
-    n = cfg["evaluation"]["n_tasks"]
+    tasks, _ = load_test_set(name)
     if n is not None:
         if n > len(tasks):
             raise ValueError(
-                f"[evaluation] n_tasks = {n} but the {profile.name} test set has {len(tasks)} tasks"
+                f"[evaluation] n_tasks = {n} but the {profile.name} test set {name} has "
+                f"{len(tasks)} tasks"
             )
         tasks = tasks[:n]
-    threshold = cfg["evaluation"]["threshold"]
-    threshold = profile.mastery_threshold if threshold is None else float(threshold)
+    return tasks
+
+
+def _evaluator(profile: TrainingProfile, cfg: dict[str, Any]) -> tuple[Any, Any]:
+    """``(evaluate(model) -> result, make_log(path) -> CSV log)`` for the profile's metric.
+
+    ``"mastery"``: an :class:`~spalp.rl.evaluation.EvaluationResult` on the test set, logged by an
+    ``EvaluationLog``. ``"success"``: a :class:`~spalp.rl.evaluation.SuccessEvaluation` over the
+    profile's named test sets, logged by a ``RateLog``. Stochastic evaluations draw their action
+    noise from ``numpy.random.default_rng([evaluation] seed)``, fresh at every evaluation.
+    """
+    import numpy as np
+
+    from spalp.rl.evaluation import (
+        EvaluationLog,
+        RateLog,
+        SuccessEvaluation,
+        evaluate_tasks,
+        sac_predictor,
+    )
+
+    n = cfg["evaluation"]["n_tasks"]
     kwargs = _env_kwargs(cfg, profile, evaluation=True)
     seed = cfg["evaluation"]["seed"]
+    deterministic = cfg["evaluation"]["deterministic"]
+    deterministic = profile.deterministic_eval if deterministic is None else deterministic
 
-    def run(model: Any) -> Any:
-        return evaluate_tasks(
-            lambda obs: model.predict(obs, deterministic=True)[0],
-            lambda: _make_env(profile, kwargs),
-            tasks,
-            threshold=threshold,
-            seed=seed,
+    def predictor(model: Any) -> Any:
+        rng = None if deterministic else np.random.default_rng(seed)
+        return sac_predictor(model, deterministic=deterministic, rng=rng)
+
+    if profile.metric == "mastery":
+        tasks = _test_tasks(profile.test_set, n, profile)
+        threshold = cfg["evaluation"]["threshold"]
+        threshold = profile.mastery_threshold if threshold is None else float(threshold)
+
+        def run(model: Any) -> Any:
+            return evaluate_tasks(
+                predictor(model),
+                lambda: _make_env(profile, kwargs),
+                tasks,
+                threshold=threshold,
+                seed=seed,
+            )
+
+        return run, lambda path: EvaluationLog(path, len(tasks))
+
+    sets = {key: _test_tasks(name, n, profile) for key, name in profile.test_sets.items()}
+
+    def run_sets(model: Any) -> Any:
+        predict = predictor(model)  # one noise stream over all sets, in order
+        results = {
+            key: evaluate_tasks(
+                predict, lambda: _make_env(profile, kwargs), tasks, seed=seed, batch=100
+            )
+            for key, tasks in sets.items()
+        }
+        return SuccessEvaluation(results, prefix=profile.rate_name)
+
+    return run_sets, lambda path: RateLog(path, list(sets), prefix=profile.rate_name)
+
+
+def init_hold_position(model: Any) -> None:
+    """Make a fresh SB3 SAC policy's mean action exactly zero for every observation.
+
+    Zeroes the weights and bias of the actor's mean output layer (``model.policy.actor.mu``, an
+    ``nn.Linear``): the pre-squash mean is then 0, ``tanh(0) = 0``, and SB3 maps the squashed 0 to
+    the middle of the action box, i.e. to 0 for a symmetric box (ball catching: zero desired
+    joint velocities, "hold position"). The log-std head and the critics are left as built, so
+    exploration noise is unchanged. The original behaviour-cloned zero actions instead; the
+    resulting mean policy is the same.
+    """
+    import torch
+
+    actor = model.policy.actor
+    mu = getattr(actor, "mu", None)
+    if not isinstance(mu, torch.nn.Linear):
+        raise ValueError(
+            f"init_hold_position needs a SAC actor whose mean head is an nn.Linear (no gSDE), "
+            f"got {type(mu).__name__}"
         )
-
-    return run, len(tasks)
+    low, high = model.action_space.low, model.action_space.high
+    if not (low == -high).all():
+        raise ValueError(
+            f"init_hold_position needs a symmetric action box (low = -high), got {low} .. {high}"
+        )
+    with torch.no_grad():
+        mu.weight.zero_()
+        mu.bias.zero_()
 
 
 def _sac_kwargs(cfg: dict[str, Any], n_envs: int) -> dict[str, Any]:
@@ -189,7 +264,7 @@ def train(
     Parameters
     ----------
     env_id:
-        Training profile name (``"stump-tracks"``) or its Gymnasium id.
+        Training profile name (``"stump-tracks"``, ``"ball-catching"``) or its Gymnasium id.
     teacher_name:
         ``"random"``, ``"alp-gmm"`` or ``"spalp"`` (any registered teacher).
     steps:
@@ -228,7 +303,6 @@ def train(
         TestSetEvalCallback,
         latest_checkpoint,
     )
-    from spalp.rl.evaluation import EvaluationLog
     from spalp.rl.vec import VEC_ENV_KINDS, make_curriculum_vec_env
     from spalp.teachers import Teacher, get_class
 
@@ -275,7 +349,7 @@ def train(
         )
     cfg = resolve_config(profile.sac, user_cfg)
     options = _teacher_options(profile, teacher_key, reward_bound, cfg)
-    evaluate_fn, n_tasks = _evaluator(profile, cfg)
+    evaluate_fn, make_log = _evaluator(profile, cfg)
 
     # The profile's task space must be the env's (a mismatch would silently clip tasks).
     probe = _make_env(profile, _env_kwargs(cfg, profile, evaluation=False))
@@ -306,7 +380,7 @@ def train(
             "profile_source": profile.source,
         },
     )
-    log = EvaluationLog(run_dir / EVAL_FILE, n_tasks)
+    log = make_log(run_dir / EVAL_FILE)
 
     venv = make_curriculum_vec_env(
         profile.env_id,
@@ -336,6 +410,8 @@ def train(
                 "MlpPolicy", venv, seed=seed, device=cfg["sac"]["device"], verbose=0,
                 **_sac_kwargs(cfg, n_envs),
             )
+            if profile.hold_position_init:
+                init_hold_position(model)
             start = 0
             log.truncate_after(-1)  # a fresh run (or one killed before its first checkpoint)
         formats = ["tensorboard"] if cfg["logging"]["tensorboard"] else ["csv"]
@@ -373,14 +449,14 @@ def evaluate(
 ) -> Any:
     """Re-run the test set on the newest saved model of ``run_dir``.
 
-    The row (step of the checkpoint) is appended to ``RUN_DIR/reevaluation.csv``; returns the
-    :class:`~spalp.rl.evaluation.EvaluationResult`. ``n_tasks`` overrides the run's
-    ``[evaluation] n_tasks``.
+    The row (step of the checkpoint) is appended to ``RUN_DIR/reevaluation.csv`` (same columns as
+    ``evaluation.csv``); returns the :class:`~spalp.rl.evaluation.EvaluationResult` (mastery
+    metric) or :class:`~spalp.rl.evaluation.SuccessEvaluation` (success metric, ball catching).
+    ``n_tasks`` overrides the run's ``[evaluation] n_tasks`` (per test set).
     """
     from stable_baselines3 import SAC
 
     from spalp.rl.callbacks import latest_checkpoint
-    from spalp.rl.evaluation import EvaluationLog
 
     run_dir = Path(run_dir)
     run_file = run_dir / RUN_FILE
@@ -394,8 +470,8 @@ def evaluate(
     cfg = resolve_config(profile.sac, stored["config"])
     if n_tasks is not None:
         cfg["evaluation"]["n_tasks"] = _positive_int("n_tasks", n_tasks)
-    evaluate_fn, count = _evaluator(profile, cfg)
+    evaluate_fn, make_log = _evaluator(profile, cfg)
     model = SAC.load(state["model"], device="cpu")
     result = evaluate_fn(model)
-    EvaluationLog(run_dir / REEVAL_FILE, count).append(int(state["step"]), result)
+    make_log(run_dir / REEVAL_FILE).append(int(state["step"]), result)
     return result
