@@ -306,7 +306,10 @@ def sweep_config(data: dict[str, Any], *, where: str = "sweep config") -> SweepC
             "the environment distinct labels (teacher 'label', top-level 'name')"
         )
     if toy:
-        check_specs(specs)
+        try:
+            check_specs(specs)
+        except TypeError as exc:  # bad teacher keywords
+            raise ValueError(f"{where}: {exc}") from None
     else:
         from spalp.experiments.rl_runs import check_rl_spec
 
