@@ -101,6 +101,10 @@ def _plot(path: Path) -> list[Path]:
     return plot_dir(path)
 
 
+#: Metrics shown by default by ``spalp sweep`` / ``spalp results``, where the runs have them.
+HEADLINE_METRICS = ("final_mastered", "final_catch_rate_target", "final_catch_rate_uniform")
+
+
 def _cmd_results(args: argparse.Namespace) -> int:
     if not Path(args.dir).is_dir():
         print(f"error: {args.dir} is not a directory", file=sys.stderr)
@@ -127,7 +131,7 @@ def _cmd_results(args: argparse.Namespace) -> int:
     metrics = args.metric
     if metrics is None:
         available = metric_columns(df)
-        metrics = ["final_mastered"] if "final_mastered" in available else available
+        metrics = [m for m in HEADLINE_METRICS if m in available] or available
     by = args.by or list(DEFAULT_BY)
     agg = aggregate_results(df, by=by, metrics=metrics)
     if args.csv:
@@ -185,9 +189,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter() - start
     if result.summaries:
-        table = markdown_table(aggregate(result.summaries))
-        Path(out, "table.md").write_text(table, encoding="utf-8")
-        print(table, end="")
+        # The headline metric of the kind: % mastered (toy, Stump Tracks) or the catch rate.
+        metric = next(
+            (m for m in HEADLINE_METRICS if all(m in s for s in result.summaries)), None
+        )
+        if metric is not None:
+            table = markdown_table(aggregate(result.summaries, metric), metric)
+            Path(out, "table.md").write_text(table, encoding="utf-8")
+            print(table, end="")
     print(
         f"\n{len(result.summaries)}/{len(result.specs)} runs finished in {out} "
         f"({result.skipped} already done, {wall:.1f} s, backend {backend})"

@@ -15,7 +15,9 @@ A run of an RL kind is a :class:`~spalp.experiments.runs.RunSpec` whose
 The training writes its own run directory into ``RUN_DIR/train`` (``run.json``,
 ``evaluation.csv``, checkpoints, TensorBoard logs). The kinds are *resumable*: a run interrupted
 part-way (killed sweep) continues from its newest checkpoint with ``train(..., resume=True)``.
-The summary holds the final and best % mastered of the test set and the final mean test return.
+The summary holds the final and best % mastered of the test set and the final mean test return
+(Stump Tracks), or the final and best catch rates and mean returns (ball catching), see
+:func:`rl_summary`.
 Nothing heavy is imported until a run starts.
 """
 
@@ -23,7 +25,7 @@ from __future__ import annotations
 
 import copy
 import csv
-import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -138,9 +140,12 @@ def run_rl(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str,
 def rl_summary(train_dir: str | Path) -> dict[str, Any]:
     """Metrics of a training run directory, from its ``evaluation.csv``.
 
-    ``final_mastered`` / ``best_mastered``: % of the test set mastered at the last / best
-    evaluation (percent, 0..100); ``final_mean_return``: mean test return at the last evaluation;
-    ``final_step``: env steps at the last evaluation; ``n_evaluations``.
+    Stump Tracks (``step, percent_mastered, return_00, ...``): ``final_mastered`` /
+    ``best_mastered`` (% of the test set mastered at the last / best evaluation, 0..100) and
+    ``final_mean_return`` (mean test return at the last evaluation). Ball catching (``step,
+    catch_rate_target, catch_rate_uniform, mean_return_target, mean_return_uniform``):
+    ``final_<column>`` for each column and ``best_<column>`` for the rates (percent). Both:
+    ``final_step`` (env steps at the last evaluation) and ``n_evaluations``.
     """
     path = Path(train_dir) / "evaluation.csv"
     if not path.is_file():
@@ -150,14 +155,20 @@ def rl_summary(train_dir: str | Path) -> dict[str, Any]:
     if not rows:
         raise RuntimeError(f"{path} holds no evaluation row")
     last = rows[-1]
-    returns = [float(v) for k, v in last.items() if k.startswith("return_")]
-    return {
-        "final_mastered": float(last["percent_mastered"]),
-        "best_mastered": max(float(r["percent_mastered"]) for r in rows),
-        "final_mean_return": float(sum(returns) / len(returns)) if returns else math.nan,
-        "final_step": int(float(last["step"])),
-        "n_evaluations": len(rows),
-    }
+    out: dict[str, Any] = {}
+    returns = [float(v) for k, v in last.items() if re.fullmatch(r"return_\d+", k)]
+    for col in last:
+        if col == "step" or re.fullmatch(r"return_\d+", col):
+            continue
+        name = "mastered" if col == "percent_mastered" else col
+        out[f"final_{name}"] = float(last[col])
+        if col == "percent_mastered" or "rate" in col:
+            out[f"best_{name}"] = max(float(r[col]) for r in rows)
+    if returns:
+        out["final_mean_return"] = float(sum(returns) / len(returns))
+    out["final_step"] = int(float(last["step"]))
+    out["n_evaluations"] = len(rows)
+    return out
 
 
 @register_run_kind("stump-tracks", resumable=True)
