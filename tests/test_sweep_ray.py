@@ -1,0 +1,117 @@
+"""The Ray backend: a small toy sweep on a local Ray instance equals the local pool's sweep."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray", reason="the Ray backend needs the ray extra (spalp[ray])")
+
+from spalp.cli import main  # noqa: E402
+from spalp.experiments import toy  # noqa: E402, F401
+from spalp.experiments.config import sweep_config  # noqa: E402
+from spalp.experiments.runs import RunSpec, is_failed  # noqa: E402
+from spalp.experiments.sweep import run_sweep  # noqa: E402
+
+pytestmark = pytest.mark.ray
+
+SWEEP = {
+    "kind": "toy", "length": 1500, "seeds": [0, 1],
+    "teachers": ["random", "alp-gmm", {"name": "spalp", "reward_bound": -0.3}],
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def local_ray(tmp_path_factory):
+    """A local Ray instance with 2 CPUs whose files all stay in the test's tmp folder."""
+    tmp = tmp_path_factory.mktemp("ray")
+    env = {"RAY_AUTH_MODE": "disabled", "RAY_USAGE_STATS_ENABLED": "0", "OMP_NUM_THREADS": "1"}
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    ray.init(
+        num_cpus=2, _temp_dir=str(tmp), include_dashboard=False, log_to_driver=False,
+        configure_logging=False,
+    )  # fmt: skip
+    try:
+        yield tmp
+    finally:
+        ray.shutdown()
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _files(out):
+    return {
+        p.relative_to(out).as_posix(): p for p in sorted((out / "runs").rglob("*")) if p.is_file()
+    }
+
+
+def _assert_same(a, b):
+    fa, fb = _files(a), _files(b)
+    assert sorted(fa) == sorted(fb)
+    for name in fa:
+        if name.endswith("summary.json"):
+            sa, sb = json.loads(fa[name].read_text()), json.loads(fb[name].read_text())
+            sa.pop("wall_seconds"), sb.pop("wall_seconds")
+            assert sa == sb, name
+        elif name.endswith(".npz"):
+            with np.load(fa[name]) as za, np.load(fb[name]) as zb:
+                assert sorted(za.files) == sorted(zb.files)
+                for key in za.files:
+                    np.testing.assert_array_equal(za[key], zb[key], err_msg=f"{name}:{key}")
+        else:
+            assert fa[name].read_bytes() == fb[name].read_bytes(), name
+
+
+@pytest.fixture(scope="module")
+def local_reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local") / "sweep"
+    assert run_sweep(sweep_config(SWEEP).specs, out, jobs=2, progress=False).ok
+    return out
+
+
+@pytest.mark.parametrize("transfer", ["return", "shared"])
+def test_ray_sweep_equals_local_sweep(local_ray, local_reference, tmp_path, transfer):
+    out = tmp_path / "sweep"
+    result = run_sweep(
+        sweep_config(SWEEP).specs, out, backend="ray", progress=False,
+        resources={"cpus": 1}, ray_options={"transfer": transfer},
+    )  # fmt: skip
+    assert result.ok and len(result.summaries) == 6 and result.skipped == 0
+    _assert_same(out, local_reference)
+    again = run_sweep(sweep_config(SWEEP).specs, out, backend="ray", progress=False)
+    assert again.skipped == 6
+
+
+def test_ray_failure_is_recorded_and_not_retried(local_ray, tmp_path):
+    good = sweep_config({**SWEEP, "teachers": ["random"], "seeds": [0]}).specs[0]
+    bad_teacher = {"name": "alp-gmm", "options": {"fit_rate": -1}}  # fails inside the run
+    labels = {"env": "e", "teacher": "bad"}
+    bad = RunSpec.from_dict({**good.to_dict(), "teacher": bad_teacher, "labels": labels})
+    out = tmp_path / "sweep"
+    result = run_sweep([good, bad], out, backend="ray", progress=False)
+    assert len(result.summaries) == 1 and len(result.failures) == 1
+    assert "fit_rate" in result.failures[0][1]
+    record = json.loads((out / "runs" / bad.relpath / "failed.json").read_text())
+    assert "Traceback" in record["traceback"]  # came back from the worker with the run's files
+    assert is_failed(out / "runs" / bad.relpath)
+    again = run_sweep([good, bad], out, backend="ray", progress=False)
+    assert again.previously_failed == 1 and again.skipped == 1
+
+
+def test_sweep_cli_with_ray_backend(local_ray, local_reference, tmp_path, capsys):
+    cfg = tmp_path / "sweep.json"
+    cfg.write_text(json.dumps({**SWEEP, "resources": {"cpus": 1}}))
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(cfg), "--backend", "ray", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "6/6 runs finished" in printed and "backend ray" in printed
+    _assert_same(out, local_reference)
+    assert main(["sweep", str(cfg), "--address", "auto", "--out", str(out), "--quiet"]) == 2
+    assert "--backend ray only" in capsys.readouterr().err
