@@ -7,6 +7,7 @@ runs without a ``summary.json``; runs that failed (``failed.json``) are rerun on
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import socket
@@ -234,6 +235,7 @@ def _run_locked(
     write_json(sweep_file, {"runs": listing})
 
     todo = [(s, out / "runs" / p) for s, p in zip(specs, paths, strict=True)]
+    _check_same_specs(todo)
     failures: list[tuple[RunSpec, str]] = []
     pending = []
     skipped = 0
@@ -269,6 +271,37 @@ def _run_locked(
         skipped=skipped,
         previously_failed=previously_failed,
     )
+
+
+def _check_same_specs(todo: list[tuple[RunSpec, Path]]) -> None:
+    """Refuse to reuse a run directory that holds a run of another spec (finished or failed).
+
+    Without this, changing e.g. the length of a sweep and rerunning it in the same directory
+    would silently report the old runs.
+    """
+    stale = []
+    for spec, run_dir in todo:
+        config = run_dir / "config.json"
+        if not (is_complete(run_dir) or is_failed(run_dir)) or not config.is_file():
+            continue
+        try:
+            stored = RunSpec.from_dict(read_json(config)).to_dict()
+        except (ValueError, KeyError, TypeError):
+            stored = None
+        if _canonical(stored) != _canonical(spec.to_dict()):
+            stale.append(str(run_dir))
+    if stale:
+        raise ValueError(
+            f"{len(stale)} run director{'y holds' if len(stale) == 1 else 'ies hold'} a run of "
+            f"another spec (e.g. another length or option): {', '.join(stale[:3])}"
+            f"{' ...' if len(stale) > 3 else ''}; use another output directory, or remove them "
+            "to redo them with the new spec"
+        )
+
+
+def _canonical(d: Any) -> Any:
+    # JSON round trip: tuples become lists, as in a stored config.json.
+    return json.loads(json.dumps(d, sort_keys=True, default=str))
 
 
 def _failed_error(run_dir: Path) -> str:
