@@ -194,3 +194,13 @@ def test_lock_of_a_sigkilled_process_is_released(tmp_path):
         proc.stdout.close()
     with sweep_lock(out):  # no stale lock after SIGKILL
         pass
+
+
+def test_run_directory_of_another_spec_is_refused(tmp_path, cfg):
+    out = tmp_path / "out"
+    specs = load_sweep_config(cfg).specs[:2]
+    assert run_sweep(specs, out, jobs=1, progress=False).ok
+    longer = [runs.RunSpec.from_dict({**s.to_dict(), "episodes": 2600}) for s in specs]
+    with pytest.raises(ValueError, match="2 run directories hold a run of another spec"):
+        run_sweep(longer, out, jobs=1, progress=False)
+    assert run_sweep(specs, out, jobs=1, progress=False).skipped == 2  # the same spec is fine
