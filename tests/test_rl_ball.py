@@ -22,7 +22,7 @@ from stable_baselines3 import SAC  # noqa: E402
 import spalp.envs  # noqa: E402, F401 - registers spalp/BallCatching-v0
 from spalp.envs import ball_catching as bc  # noqa: E402
 from spalp.rl.cli import add_evaluate_parser, add_train_parser  # noqa: E402
-from spalp.rl.config import resolve_config  # noqa: E402
+from spalp.rl.config import load_config, resolve_config  # noqa: E402
 from spalp.rl.evaluation import (  # noqa: E402
     BALL_CATCHING_TARGET_SEED,
     BALL_CATCHING_UNIFORM_SEED,
@@ -35,7 +35,12 @@ from spalp.rl.evaluation import (  # noqa: E402
     sac_predictor,
 )
 from spalp.rl.profiles import BALL_CATCHING_RETURN_RANGE, get_profile  # noqa: E402
-from spalp.rl.train import _sac_kwargs, _teacher_options, init_hold_position  # noqa: E402
+from spalp.rl.train import (  # noqa: E402
+    _make_teacher,
+    _sac_kwargs,
+    _teacher_options,
+    init_hold_position,
+)
 
 COLUMNS = [
     "step", "catch_rate_target", "catch_rate_uniform", "mean_return_target", "mean_return_uniform",
@@ -97,7 +102,15 @@ def test_teacher_options():
     original = {"teacher": {"alp-gmm": {"random_ratio": 0.3, "max_history": 1000}}}
     alp = _teacher_options(profile, "alp-gmm", None, resolve_config(profile.sac, original))
     assert alp["random_ratio"] == 0.3 and alp["max_history"] == 1000 and alp["fit_rate"] == 200
+    teacher = _make_teacher(profile, "alp-gmm", alp, seed=0)
+    assert teacher.random_ratio == 0.3 and teacher.fit_rate == 200
     assert "fit_rate" not in _teacher_options(profile, "random", None, cfg)
+
+
+def test_evaluation_deterministic_option():
+    assert load_config({"evaluation": {"deterministic": True}})["evaluation"]["deterministic"]
+    with pytest.raises(ValueError, match="deterministic must be"):
+        load_config({"evaluation": {"deterministic": "yes"}})
 
 
 def test_test_sets_are_the_documented_draws():
@@ -223,3 +236,14 @@ def test_smoke_training_and_evaluate(tmp_path, capsys):
     assert reader.fieldnames == COLUMNS and [int(r["step"]) for r in again] == [300]
     # Same model, same seed, same generator: re-evaluation reproduces the last row.
     assert again[0] == rows[-1]
+
+    # Resuming continues the trained policy (no second hold-position reset) and the CSV.
+    code = cli(
+        "train", "ball-catching", "--teacher", "spalp", "--steps", "400", "--eval-every", "150",
+        "--seed", "3", "--out", str(out), "--resume", "--no-progress",
+    )  # fmt: skip
+    assert code == 0
+    with (out / "evaluation.csv").open(newline="") as f:
+        assert [int(r["step"]) for r in csv.DictReader(f)] == [150, 300, 400]
+    resumed = SAC.load(ckpt / "model_400.zip", device="cpu")
+    assert np.abs(resumed.predict(obs, deterministic=True)[0]).max() > 0
