@@ -159,3 +159,18 @@ def test_bad_rl_sweep_configs(extra, match):
         del data["length"]
     with pytest.raises(ValueError, match=match):
         sweep_config(data)
+
+
+def test_yaml_config(tmp_path):
+    pytest.importorskip("yaml")
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        "kind: toy\nlength: 200\nseeds: [0]\nenv: {dims: 3, growth: [linear, sigmoid]}\n"
+        "teachers: [random, {name: spalp, reward_bound: -0.2}]\nresources: {cpus: 2}\n"
+    )
+    cfg = load_sweep_config(path)
+    assert sorted(str(s.relpath) for s in cfg.specs) == [
+        "d3-linear-notl/random/seed0", "d3-linear-notl/spalp-rb-0.2/seed0",
+        "d3-sigmoid-notl/random/seed0", "d3-sigmoid-notl/spalp-rb-0.2/seed0",
+    ]  # fmt: skip
+    assert cfg.resources["cpus"] == 2.0
