@@ -115,3 +115,37 @@ def test_sweep_cli_with_ray_backend(local_ray, local_reference, tmp_path, capsys
     _assert_same(out, local_reference)
     assert main(["sweep", str(cfg), "--address", "auto", "--out", str(out), "--quiet"]) == 2
     assert "--backend ray only" in capsys.readouterr().err
+
+
+def test_sigkilled_ray_sweep_restarts_to_the_uninterrupted_results(
+    local_ray, tmp_path_factory, tmp_path
+):
+    """SIGKILL a Ray-backed sweep (its own local instance) part-way; rerun; same results."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    sweep = {**SWEEP, "length": 4000, "seeds": [0, 1, 2]}
+    ref = tmp_path / "ref"
+    assert run_sweep(sweep_config(sweep).specs, ref, jobs=1, progress=False).ok
+    cfg = tmp_path / "sweep.json"
+    cfg.write_text(json.dumps(sweep))
+    out = tmp_path / "out"
+    env = {**os.environ, "RAY_TMPDIR": str(tmp_path_factory.mktemp("rk"))}
+    cmd = [sys.executable, "-m", "spalp.cli", "sweep", str(cfg), "--backend", "ray", "--jobs",
+           "2", "--out", str(out), "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(cmd, env=env)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not list(out.rglob("summary.json")):
+            time.sleep(0.02)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)  # the driver; its local Ray instance goes with it
+        proc.wait()
+    done = len(list(out.rglob("summary.json")))
+    assert 1 <= done < 9
+    # Rerun (on this process's Ray instance): only the unfinished runs are done.
+    result = run_sweep(sweep_config(sweep).specs, out, backend="ray", progress=False)
+    assert result.ok and result.skipped == done and len(result.summaries) == 9
+    _assert_same(out, ref)
