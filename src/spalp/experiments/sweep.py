@@ -187,6 +187,8 @@ def run_sweep(
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     resources = _check_resources(resources)
+    if jobs is not None and (isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1):
+        raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     out = Path(out)
     specs = list(specs)
     paths = [spec.relpath for spec in specs]
