@@ -16,7 +16,7 @@ venv: $(BIN)/python
 
 venv-all: $(BIN)/python
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[all,dev]"
+	$(BIN)/pip install -q -e ".[all,ray,dev]"
 
 demo: venv
 	$(BIN)/spalp reproduce table1 --quick --out runs/table1-quick
