@@ -34,7 +34,6 @@ import csv
 import io
 import json
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
@@ -43,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from spalp._atomic import atomic_write_text
 from spalp.tasks import TaskSpace
 
 __all__ = [
@@ -280,20 +280,6 @@ def evaluate_tasks(
     )
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 class _CsvLog:
     """A CSV of evaluation rows with fixed ``columns`` (``step`` first), rewritten atomically."""
 
@@ -326,7 +312,7 @@ class _CsvLog:
         writer.writeheader()
         for row in rows:
             writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
-        _atomic_write(self.path, buf.getvalue())
+        atomic_write_text(self.path, buf.getvalue())
 
     def truncate_after(self, step: int) -> int:
         """Drop rows with a step beyond ``step`` (a resumed run redoes them); returns how many."""

@@ -14,7 +14,6 @@ import io
 import json
 import math
 import os
-import tempfile
 import zipfile
 from abc import ABC, abstractmethod
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
+from spalp._atomic import atomic_write_bytes
 from spalp.tasks import TaskSpace
 
 __all__ = ["STATE_FORMAT_VERSION", "Teacher", "TeacherStateError", "check_reward"]
@@ -235,18 +235,7 @@ class Teacher(ABC):
         payload[_META_KEY] = np.frombuffer(json.dumps(state["meta"]).encode("utf-8"), np.uint8)
         buffer = io.BytesIO()
         np.savez(buffer, **payload)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(buffer.getvalue())
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return atomic_write_bytes(path, buffer.getvalue())
 
     @staticmethod
     def read_state(path: str | os.PathLike[str]) -> dict[str, Any]:
