@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -216,7 +217,7 @@ def test_killed_sweep_resumes(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen(cmd, env=env, start_new_session=True)
     deadline = time.time() + 120
-    while time.time() < deadline and not list(out.rglob("summary.json")):
+    while time.time() < deadline and not _summaries(out):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
@@ -245,6 +246,13 @@ def test_alp_gmm_beats_random_on_2d_linear_face():
         results[teacher] = [_run_inline(teacher, s, 8000) for s in range(3)]
     assert min(results["alp-gmm"]) > max(results["random"])
     assert ttest_ind(results["alp-gmm"], results["random"], equal_var=False).pvalue < 0.05
+
+
+def _summaries(out: Path) -> list[str]:
+    """summary.json files below ``out``; tolerant of directories vanishing during the scan."""
+    return [
+        os.path.join(d, "summary.json") for d, _, files in os.walk(out) if "summary.json" in files
+    ]
 
 
 def _run_inline(teacher: str, seed: int, episodes: int) -> float:

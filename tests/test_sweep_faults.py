@@ -72,8 +72,11 @@ def _assert_same_results(a: Path, b: Path) -> None:
 def _wait_for(pred, timeout: float = 60.0) -> bool:
     deadline = time.time() + timeout
     while time.time() < deadline:
-        if pred():
-            return True
+        try:
+            if pred():
+                return True
+        except FileNotFoundError:  # a run directory vanished mid-scan (a restart clears it)
+            pass
         time.sleep(0.02)
     return False
 
