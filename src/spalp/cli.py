@@ -308,7 +308,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print(
-            "interrupted; finished runs are kept, rerun the same command to resume", file=sys.stderr
+            "interrupted; finished runs and checkpoints are kept: rerun the same command to "
+            "continue (spalp train needs --resume)",
+            file=sys.stderr,
         )
         return 130
 
