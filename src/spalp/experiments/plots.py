@@ -365,15 +365,23 @@ def plot_alpha(run_dir: PathLike, out_png: PathLike) -> Path:
     """
     run = load_run(run_dir)
     fits = _read_spalp_fits(run.path)
+    try:
+        end = float(run.summary.get("episodes", math.nan))
+    except (TypeError, ValueError):
+        end = math.nan
+    return _draw_alpha(fits, end, _reward_bound(run), run.title, out_png)
+
+
+def _draw_alpha(
+    fits: dict[str, np.ndarray], end: float, r_b: float, title: str, out_png: PathLike
+) -> Path:
+    """:func:`plot_alpha`'s figure from fit records (``episode``, ``alpha``, ``regularized``,
+    ``mean_reward``: (n_fits,) arrays); ``end``: the run's last episode (nan: unknown)."""
     ep = fits["episode"]
     alpha = fits["alpha"]
     on = (fits["regularized"] > 0.5) & np.isfinite(alpha) & (alpha > 0)
     # Fit i's alpha holds until the next fit; extend the last step by one fit interval.
     gap = float(np.median(np.diff(ep))) if ep.size > 1 else 1.0
-    try:
-        end = float(run.summary.get("episodes", math.nan))
-    except (TypeError, ValueError):
-        end = math.nan
     if not end >= ep[-1]:  # also nan: no (usable) summary yet
         end = float(ep[-1] + gap)
     held = np.where(on, alpha, np.nan)
@@ -385,7 +393,6 @@ def plot_alpha(run_dir: PathLike, out_png: PathLike) -> Path:
             last = held[i]
         plateau[i] = last
     spans = _off_spans(ep, ~on, end)
-    r_b = _reward_bound(run)
 
     plt = _pyplot()
     fig, (ax_a, ax_r) = plt.subplots(2, 1, figsize=(8.5, 6.0), sharex=True,
@@ -416,7 +423,7 @@ def plot_alpha(run_dir: PathLike, out_png: PathLike) -> Path:
                   transform=ax_a.transAxes, ha="center", va="center")
         ax_a.set_ylabel("alpha")
         ax_a.set_yticks([])
-    ax_a.set_title(f"Evolution of alpha — {run.title}\n"
+    ax_a.set_title(f"Evolution of alpha — {title}\n"
                    f"{int(np.sum(on))} of {ep.size} fits squashed, r_b = {r_b:g}")
     ax_a.grid(alpha=0.3, which="both")
     ax_a.legend(fontsize="small", loc="best")
@@ -444,6 +451,18 @@ def _nearest_fits(fit_episodes: np.ndarray, episodes: Sequence[float] | None) ->
             raise ValueError(f"episodes must be a non-empty list of numbers, got {episodes!r}")
         idx = [int(np.argmin(np.abs(fit_episodes - e))) for e in req]
     return list(dict.fromkeys(idx))  # drop repeats, keep order
+
+
+def _requested_for(
+    fit_episodes: np.ndarray, idx: Sequence[int], episodes: Sequence[float] | None
+) -> dict[int, float]:
+    """For each chosen fit index, the requested episode it stands for when it is not exact."""
+    out: dict[int, float] = {}
+    for e in [] if episodes is None else list(episodes):
+        i = int(np.argmin(np.abs(fit_episodes - float(e))))
+        if i in idx and i not in out and fit_episodes[i] != float(e):
+            out[i] = float(e)
+    return out
 
 
 def _ellipse_params(cov: np.ndarray, n_sigma: float) -> tuple[float, float, float]:
@@ -474,6 +493,26 @@ def plot_mixtures(
         raise ValueError(f"{run.path} has no mixtures.npz (random-teacher runs have no mixture)")
     with np.load(path) as npz:
         data = {k: npz[k] for k in npz.files}
+    return _draw_mixtures(data, episodes, run.config.get("task_names"), run.title, out_png,
+                          source=path)
+
+
+def _draw_mixtures(
+    data: dict[str, np.ndarray],
+    episodes: Sequence[float] | None,
+    task_names: Sequence[str] | None,
+    title: str,
+    out_png: PathLike,
+    *,
+    source: PathLike,
+    show_requested: bool = False,
+) -> Path:
+    """:func:`plot_mixtures`'s figure from snapshot arrays in the ``mixtures.npz`` layout.
+
+    ``source`` names the data in error messages; ``show_requested`` adds to each panel's title
+    the requested episode it stands for (when the nearest fit is elsewhere).
+    """
+    path = Path(source)
     if "fit_episodes" not in data:
         raise ValueError(f"{path} lacks fit_episodes")
     fit_eps = np.asarray(data["fit_episodes"], dtype=np.float64).reshape(-1)
@@ -487,12 +526,12 @@ def plot_mixtures(
     d = int(data[f"fit{idx[0]}_means"].shape[1]) - 1
     if d < 2:
         raise ValueError(
-            f"plot_mixtures needs a task space of dimension >= 2; {run.path} has d = {d}"
+            f"plot_mixtures needs a task space of dimension >= 2; {path} has d = {d}"
         )
     low = np.asarray(data.get("task_low", np.zeros(d)), dtype=np.float64)[:2]
     high = np.asarray(data.get("task_high", np.ones(d)), dtype=np.float64)[:2]
     scale = high - low
-    names = run.config.get("task_names") or [f"task dimension {j + 1}" for j in range(d)]
+    names = list(task_names or []) or [f"task dimension {j + 1}" for j in range(d)]
     if len(names) != d:
         names = [f"task dimension {j + 1}" for j in range(d)]
 
@@ -509,6 +548,7 @@ def plot_mixtures(
     cmap = plt.get_cmap("YlOrRd")
     fig, axes = plt.subplots(1, len(idx), figsize=(4.6 * len(idx) + 1.0, 4.6), squeeze=False,
                              layout="constrained")
+    requested = _requested_for(fit_eps, idx, episodes) if show_requested else {}
     for ax, i in zip(axes[0], idx, strict=True):
         means = np.asarray(data[f"fit{i}_means"], dtype=np.float64)
         covs = np.asarray(data[f"fit{i}_covariances"], dtype=np.float64)
@@ -530,12 +570,13 @@ def plot_mixtures(
         ax.set_ylim(low[1], high[1])
         ax.set_xlabel(str(names[0]))
         ax.set_ylabel(str(names[1]))
-        ax.set_title(f"fit at episode {int(fit_eps[i])} (k = {means.shape[0]})")
+        note = f"\n(nearest fit to episode {requested[i]:g})" if i in requested else ""
+        ax.set_title(f"fit at episode {int(fit_eps[i])} (k = {means.shape[0]}){note}")
         ax.set_aspect("auto")
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(sm, ax=axes[0].tolist(), label="ALP of the sample (as the teacher saw it)")
     proj = f" — projected on the first two of {d} dimensions" if d > 2 else ""
-    fig.suptitle(f"Teacher mixtures (2-sigma ellipses of the Gaussians){proj}\n{run.title}")
+    fig.suptitle(f"Teacher mixtures (2-sigma ellipses of the Gaussians){proj}\n{title}")
     return _save(fig, out_png)
 
 
@@ -630,6 +671,437 @@ def plot_squash_alp(
     return _save(fig, out_png)
 
 
+# ---------------------------------------------------------------------------- training runs
+#: Files that make a directory a ``spalp train`` run (see :mod:`spalp.rl.train`).
+TRAIN_RUN_FILE = "run.json"
+TRAIN_EVAL_FILE = "evaluation.csv"
+TRAIN_CKPT_DIR = "checkpoints"
+#: Episodes of the paper's sampling-behaviour figure, the default of :func:`plot_training_mixtures`.
+PAPER_MIXTURE_EPISODES = (250, 3000, 6000)
+_CKPT_TEACHER = re.compile(r"teacher_(\d+)\.npz")
+
+
+@dataclass
+class TrainingRun:
+    """What the plots need from one ``spalp train`` run directory.
+
+    Attributes
+    ----------
+    path: the run directory.
+    info: the parsed ``run.json``.
+    env: the training profile's name (``"stump-tracks"``, ``"ball-catching"``).
+    teacher_label: ``"random"``, ``"alp-gmm"``, ``"spalp(rb=-0.1)"``, ...
+    seed: the run's seed (``-1`` when unknown).
+    evaluation: ``evaluation.csv``'s columns as float64 ``(n_rows,)`` arrays (empty without it).
+    """
+
+    path: Path
+    info: dict[str, Any] = field(default_factory=dict)
+    env: str = ""
+    teacher_label: str = ""
+    seed: int = -1
+    evaluation: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def title(self) -> str:
+        """``"<env> | <teacher label> | seed <k>"``."""
+        return f"{self.env} | {self.teacher_label} | seed {self.seed}"
+
+    @property
+    def steps(self) -> np.ndarray:
+        """(n_rows,) environment steps of the evaluation rows."""
+        return self.evaluation.get("step", np.zeros(0))
+
+    @property
+    def metric(self) -> str:
+        """``"mastery"`` (``percent_mastered`` column), ``"rates"`` (``catch_rate_*``, ...) or
+        ``""`` (no evaluation rows yet)."""
+        if "percent_mastered" in self.evaluation:
+            return "mastery"
+        if self.rate_columns:
+            return "rates"
+        return ""
+
+    @property
+    def rate_columns(self) -> list[str]:
+        """Success-rate columns (``<rate name>_<test set>``, in percent), e.g.
+        ``catch_rate_target``, ``catch_rate_uniform``."""
+        return [c for c in self.evaluation if "_rate_" in c]
+
+
+def is_training_run_dir(path: PathLike) -> bool:
+    """Whether ``path`` is a ``spalp train`` run directory (``run.json`` and ``evaluation.csv``)."""
+    p = Path(path)
+    return (p / TRAIN_RUN_FILE).is_file() and (p / TRAIN_EVAL_FILE).is_file()
+
+
+def find_training_runs(path: PathLike) -> list[Path]:
+    """Directories holding a ``run.json`` at any depth below ``path`` (itself included), sorted.
+
+    Runs that have not written ``evaluation.csv`` yet are included: :func:`plot_dir` reports them
+    as skipped instead of silently leaving them out.
+    """
+    p = Path(path)
+    return sorted(r.parent for r in p.rglob(TRAIN_RUN_FILE) if r.is_file())
+
+
+def load_training_run(path: PathLike) -> TrainingRun:
+    """Read ``run.json`` and (when present) ``evaluation.csv`` of a ``spalp train`` run.
+
+    Raises ``ValueError`` when ``path`` has no ``run.json``.
+    """
+    p = Path(path)
+    if not (p / TRAIN_RUN_FILE).is_file():
+        raise ValueError(f"{p} is not a training run directory: it has no {TRAIN_RUN_FILE}")
+    info = _read_json(p / TRAIN_RUN_FILE)
+    teacher = {"name": info.get("teacher", "teacher"), "options": info.get("teacher_options")}
+    try:
+        seed = int(info.get("seed", -1))
+    except (TypeError, ValueError):
+        seed = -1
+    evaluation: dict[str, np.ndarray] = {}
+    if (p / TRAIN_EVAL_FILE).is_file():
+        evaluation = _read_csv(p / TRAIN_EVAL_FILE, ("step",))
+    return TrainingRun(path=p, info=info, env=str(info.get("env") or p.parent.name),
+                       teacher_label=_derive_teacher_label(teacher), seed=seed,
+                       evaluation=evaluation)
+
+
+def plot_eval_curve(runs: Iterable[PathLike | TrainingRun], out_png: PathLike) -> Path:
+    """Evaluation curves of training runs against environment steps.
+
+    One panel per training profile (env): % of test tasks mastered (walker), or the success
+    rates per test set (ball catching: ``catch_rate_target`` solid, ``catch_rate_uniform``
+    dashed; in percent). One line per teacher label: the mean over the runs (seeds) sharing it,
+    with a band of +- one standard error where several seeds have a row. Raises ``ValueError``
+    if no run has an evaluation row.
+    """
+    loaded = [r if isinstance(r, TrainingRun) else load_training_run(r) for r in runs]
+    with_rows = [r for r in loaded if r.steps.size and r.metric]
+    if not with_rows:
+        raise ValueError("plot_eval_curve: none of the runs has evaluation.csv rows yet")
+    envs: dict[str, dict[str, list[TrainingRun]]] = {}
+    labels: list[str] = []
+    for r in with_rows:
+        envs.setdefault(r.env, {}).setdefault(r.teacher_label, []).append(r)
+        if r.teacher_label not in labels:
+            labels.append(r.teacher_label)
+    colour = dict(zip(labels, _colours(len(labels)), strict=True))
+    styles = ["-", "--", ":", "-."]
+
+    plt = _pyplot()
+    n = len(envs)
+    fig, axes = plt.subplots(1, n, figsize=(6.0 * n, 4.3), squeeze=False)
+    for ax, (env, by_label) in zip(axes[0], envs.items(), strict=True):
+        ylabel = "test tasks mastered (%)"
+        for label, group in by_label.items():
+            metric = group[0].metric
+            cols = ["percent_mastered"] if metric == "mastery" else group[0].rate_columns
+            if metric != "mastery":
+                ylabel = "success rate (%)"
+            for j, col in enumerate(cols):
+                curves = [(r.steps, r.evaluation[col]) for r in group if col in r.evaluation]
+                xs, mean, se, counts = _mean_se(curves)
+                name = label if metric == "mastery" else f"{label}: {col}"
+                ax.plot(xs, mean, color=colour[label], ls=styles[j % len(styles)], lw=1.8,
+                        marker="o", ms=3, label=f"{name} (n={int(counts.max())})")
+                ax.fill_between(xs, mean - se, mean + se, color=colour[label], alpha=0.2, lw=0)
+        ax.set_title(env)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(ylabel)
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small", loc="best")
+    fig.suptitle("Test-set evaluation: mean ± standard error over seeds (n = number of seeds)")
+    fig.tight_layout()
+    return _save(fig, out_png)
+
+
+def _mastery_settings(run: TrainingRun) -> tuple[np.ndarray, list[str], float, tuple[float, ...]]:
+    """Test tasks (n, d) in task units, task names, mastery threshold and return range."""
+    from spalp.rl.evaluation import load_test_set
+    from spalp.rl.profiles import get_profile
+
+    profile = get_profile(run.env)
+    tasks, meta = load_test_set(profile.test_set)
+    cfg = (run.info.get("resolved_config") or {}).get("evaluation") or {}
+    n = cfg.get("n_tasks")
+    if n is not None:
+        tasks = tasks[: int(n)]
+    threshold = cfg.get("threshold")
+    threshold = profile.mastery_threshold if threshold is None else float(threshold)
+    names = list((meta.get("task_space") or {}).get("names") or profile.task_space.names)
+    return tasks, names, float(threshold), tuple(float(v) for v in profile.reward_range)
+
+
+def plot_test_tasks(runs: Iterable[PathLike | TrainingRun], out_png: PathLike) -> Path:
+    """The walker's test tasks over the 2-D task space at each run's last evaluation.
+
+    One panel per run: each test task at its (``stump_height``, ``obstacle_spacing``) coordinates,
+    coloured by its return (one diverging colour scale over all panels, centred on the mastery
+    threshold), drawn as a filled circle when mastered (return > threshold) and as a cross when not.
+    Raises ``ValueError`` when no run has a mastery evaluation row, or the task space is not 2-D.
+    """
+    loaded = [r if isinstance(r, TrainingRun) else load_training_run(r) for r in runs]
+    usable = [r for r in loaded if r.metric == "mastery" and r.steps.size]
+    if not usable:
+        raise ValueError("plot_test_tasks: no run has a % mastered evaluation row yet")
+    panels = []
+    for r in usable:
+        tasks, names, threshold, reward_range = _mastery_settings(r)
+        if tasks.shape[1] != 2:
+            raise ValueError(
+                f"plot_test_tasks needs a 2-D task space; {r.path} has d = {tasks.shape[1]}"
+            )
+        cols = [f"return_{i:02d}" for i in range(len(tasks))]
+        missing = [c for c in cols if c not in r.evaluation]
+        if missing:
+            raise ValueError(
+                f"{r.path / TRAIN_EVAL_FILE} lacks {', '.join(missing[:3])}"
+                f"{' ...' if len(missing) > 3 else ''} for its {len(tasks)} test tasks"
+            )
+        returns = np.array([r.evaluation[c][-1] for c in cols])
+        panels.append((r, tasks, names, threshold, reward_range, returns))
+
+    plt = _pyplot()
+    from matplotlib.colors import TwoSlopeNorm
+
+    lo = min(p[4][0] for p in panels)
+    hi = max(p[4][1] for p in panels)
+    thr = panels[0][3]
+    norm = TwoSlopeNorm(vcenter=thr, vmin=min(lo, thr - 1.0), vmax=max(hi, thr + 1.0))
+    cmap = plt.get_cmap("RdYlGn")
+    n = len(panels)
+    ncols = min(n, 3)
+    nrows = math.ceil(n / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols + 1.0, 4.2 * nrows),
+                             squeeze=False, layout="constrained")
+    for ax, (r, tasks, names, threshold, _rr, returns) in zip(axes.flat, panels, strict=False):
+        good = returns > threshold
+        clipped = np.clip(returns, norm.vmin, norm.vmax)
+        ax.scatter(tasks[good, 0], tasks[good, 1], c=clipped[good], cmap=cmap, norm=norm,
+                   marker="o", s=60, edgecolors="k", linewidths=0.8, label="mastered")
+        ax.scatter(tasks[~good, 0], tasks[~good, 1], c=clipped[~good], cmap=cmap, norm=norm,
+                   marker="X", s=55, edgecolors="0.3", linewidths=0.4, label="not mastered")
+        step = int(r.steps[-1])
+        ax.set_title(f"{r.teacher_label} | seed {r.seed}\nstep {step}: "
+                     f"{int(good.sum())}/{good.size} mastered (return > {threshold:g})",
+                     fontsize="medium")
+        ax.set_xlabel(str(names[0]))
+        ax.set_ylabel(str(names[1]))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="x-small", loc="upper right")
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    fig.colorbar(sm, ax=axes.ravel().tolist(), label="episode return (clipped to the range)")
+    fig.suptitle(f"Test tasks at the last evaluation — {panels[0][0].env}")
+    return _save(fig, out_png)
+
+
+def checkpoint_teachers(run_dir: PathLike) -> list[tuple[int, Path]]:
+    """``(step, path)`` of the teacher checkpoints ``checkpoints/teacher_<step>.npz``, by step."""
+    d = Path(run_dir) / TRAIN_CKPT_DIR
+    if not d.is_dir():
+        return []
+    found = [(_CKPT_TEACHER.fullmatch(p.name), p) for p in d.iterdir()]
+    return sorted((int(m.group(1)), p) for m, p in found if m)
+
+
+def fit_window(teacher: Any, fit: dict[str, float]) -> np.ndarray:
+    """The fit window of one of ``teacher.fits_``, rebuilt from the teacher's history.
+
+    Rows ``[episode - fit_rate, episode)`` of ``history_.tasks`` (working coordinates) with the
+    ALP the teacher fitted as last column: ``|r - r_nn|`` of the rewards as the teacher sees them,
+    for SPALP on the squashed shifted rewards ``|f_a(r - 1) - f_a(r_nn - 1)|`` with that fit's
+    ``alpha`` when that fit was ``regularized``. The history is append-only, so this equals what
+    ``teacher.window_alps()`` returned at that fit, bit for bit. Returns float64 ``(w, d + 1)``.
+    Raises ``ValueError`` if the fit lies beyond the history.
+    """
+    hist = teacher.history_
+    e = int(fit["episode"])
+    if not 0 < e <= hist.n:
+        raise ValueError(f"fit at episode {e} is outside the teacher's history of {hist.n}")
+    w = slice(max(0, e - int(teacher.fit_rate)), e)
+    r, nn = hist.rewards[w], hist.nn_rewards[w]
+    a = float(fit.get("alpha", math.inf))
+    if fit.get("regularized", 0.0) and math.isfinite(a):
+        alps = np.abs(squash(r - 1.0, a) - squash(nn - 1.0, a))
+    else:  # as the teachers do: no shift when unsquashed (|(r-1) - (nn-1)| may differ by 1 ulp)
+        alps = np.abs(r - nn)
+    return np.column_stack([hist.tasks[w], alps])
+
+
+def _to_unit_mixture(teacher: Any, X: np.ndarray, means: np.ndarray,
+                     covs: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Working coordinates -> unit cube (only needed with ``normalize_tasks=False``)."""
+    if getattr(teacher, "normalize_tasks", True):
+        return X, means, covs
+    d = teacher.task_space.dim
+    low, scale = teacher.task_space.low, teacher.task_space.high - teacher.task_space.low
+    s = np.append(1.0 / scale, 1.0)
+    X, means = X.copy(), means.copy()
+    X[:, :d] = (X[:, :d] - low) / scale
+    means[:, :d] = (means[:, :d] - low) / scale
+    return X, means, covs * np.outer(s, s)
+
+
+def snapshot_arrays(teacher: Any, snapshots: dict[str, np.ndarray], i: int) -> None:
+    """Store ``teacher``'s last fit as snapshot ``i`` of the ``mixtures.npz`` layout.
+
+    Adds ``fit{i}_weights`` (k,), ``fit{i}_means`` (k, d + 1), ``fit{i}_covariances``
+    (k, d + 1, d + 1) (unit-cube task coordinates, ALP last) and ``fit{i}_X`` (w, d + 1): the fit
+    window (:func:`fit_window`). The caller keeps ``fit_episodes``, ``task_low``, ``task_high``.
+    """
+    fit = teacher.fits_[-1]
+    X = fit_window(teacher, fit)
+    gmm = teacher.gmm_
+    means, covs = np.asarray(gmm.means), np.asarray(gmm.covariances)
+    X, means, covs = _to_unit_mixture(teacher, X, means, covs)
+    snapshots[f"fit{i}_weights"] = np.asarray(gmm.weights, dtype=np.float64)
+    snapshots[f"fit{i}_means"] = means
+    snapshots[f"fit{i}_covariances"] = covs
+    snapshots[f"fit{i}_X"] = X
+
+
+def mixtures_from_checkpoints(run_dir: PathLike) -> dict[str, np.ndarray]:
+    """Snapshots in the ``mixtures.npz`` layout rebuilt from the teacher checkpoints.
+
+    Each checkpoint holds only its teacher's *last* fit's mixture, so there is one snapshot per
+    checkpoint (checkpoints with the same last fit, or with no fit yet, add none); the fit window
+    is rebuilt with :func:`fit_window`. Raises ``ValueError`` when there is no teacher checkpoint
+    or no checkpoint has a fit yet.
+    """
+    from spalp.teachers import Teacher
+
+    ckpts = checkpoint_teachers(run_dir)
+    if not ckpts:
+        raise ValueError(f"{run_dir} has no teacher checkpoints ({TRAIN_CKPT_DIR}/teacher_*.npz)")
+    snapshots: dict[str, np.ndarray] = {}
+    episodes: list[int] = []
+    teacher: Any = None
+    for _step, path in ckpts:
+        teacher = Teacher.load(path)
+        fits = getattr(teacher, "fits_", None)
+        if fits is None:
+            raise ValueError(f"the {teacher.name} teacher of {run_dir} fits no mixture")
+        if not fits or getattr(teacher, "gmm_", None) is None:
+            continue
+        e = int(fits[-1]["episode"])
+        if episodes and e == episodes[-1]:
+            continue
+        snapshot_arrays(teacher, snapshots, len(episodes))
+        episodes.append(e)
+    if not episodes:
+        n = teacher.history_.n if hasattr(teacher, "history_") else 0
+        first = getattr(teacher, "first_fit_at", "?")
+        raise ValueError(
+            f"{run_dir} has no teacher fit yet (still in the bootstrap: {n} episodes at the last "
+            f"checkpoint, the first fit comes after episode {first})"
+        )
+    snapshots["fit_episodes"] = np.asarray(episodes, dtype=np.int64)
+    snapshots["task_low"] = teacher.task_space.low
+    snapshots["task_high"] = teacher.task_space.high
+    return snapshots
+
+
+def _task_names(run: TrainingRun) -> list[str] | None:
+    try:
+        from spalp.rl.profiles import get_profile
+
+        return list(get_profile(run.env).task_space.names)
+    except (ImportError, ValueError, KeyError):
+        return None
+
+
+def plot_training_mixtures(
+    run: PathLike | TrainingRun,
+    out_png: PathLike,
+    episodes: Sequence[float] | None = PAPER_MIXTURE_EPISODES,
+) -> Path:
+    """The teacher's mixtures of a training run at the fits nearest ``episodes``.
+
+    Source: ``mixtures.npz`` in the run directory (written by
+    :class:`spalp.rl.callbacks.MixtureSnapshotCallback`: every fit), else the teacher checkpoints
+    (:func:`mixtures_from_checkpoints`: the last fit before each checkpoint). ``episodes``
+    defaults to the paper's 250, 3000 and 6000; the nearest available fit stands in for each
+    (repeats are dropped), and the panel titles name the fit episode shown. Axes in task units
+    named after the task space. Raises ``ValueError`` for a run without fits.
+    """
+    r = run if isinstance(run, TrainingRun) else load_training_run(run)
+    path = r.path / "mixtures.npz"
+    if path.is_file():
+        with np.load(path) as npz:
+            data = {k: npz[k] for k in npz.files}
+        source = "mixtures.npz (every fit)"
+        if np.asarray(data.get("fit_episodes", [])).size == 0:
+            raise ValueError(f"{path} holds no fits yet (the teacher is still in its bootstrap)")
+    else:
+        data = mixtures_from_checkpoints(r.path)
+        path = r.path / TRAIN_CKPT_DIR
+        source = "teacher checkpoints (last fit before each)"
+    return _draw_mixtures(data, episodes, _task_names(r), f"{r.title} — from {source}", out_png,
+                          source=path, show_requested=True)
+
+
+def plot_training_alpha(run: PathLike | TrainingRun, out_png: PathLike) -> Path:
+    """SPALP's alpha over episodes (:func:`plot_alpha`'s figure) from the last teacher checkpoint's
+    fit records. Raises ``ValueError`` for a non-SPALP teacher or one without fits."""
+    from spalp.teachers import Teacher
+
+    r = run if isinstance(run, TrainingRun) else load_training_run(run)
+    ckpts = checkpoint_teachers(r.path)
+    if not ckpts:
+        raise ValueError(f"{r.path} has no teacher checkpoints ({TRAIN_CKPT_DIR}/teacher_*.npz)")
+    teacher = Teacher.load(ckpts[-1][1])
+    fits = getattr(teacher, "fits_", None)
+    if fits is None or not hasattr(teacher, "reward_bound"):
+        raise ValueError(f"{r.path}: alpha plots need a SPALP teacher, not {teacher.name!r}")
+    if not fits:
+        raise ValueError(
+            f"{r.path} has no SPALP fit yet (still in the bootstrap: {teacher.history_.n} "
+            f"episodes at step {ckpts[-1][0]}, the first fit comes after episode "
+            f"{teacher.first_fit_at})"
+        )
+    keys = ("episode", "alpha", "regularized", "mean_reward")
+    arrays = {k: np.array([f[k] for f in fits], dtype=np.float64) for k in keys}
+    return _draw_alpha(arrays, float(teacher.history_.n), float(teacher.reward_bound),
+                       f"{r.title} (step {ckpts[-1][0]})", out_png)
+
+
+def _plot_training(
+    runs: list[Path], out: Path, single: bool, skip: Callable[[str], None]
+) -> list[Path]:
+    """The training-run figures of :func:`plot_dir`."""
+    loaded = [load_training_run(p) for p in runs]
+    written: list[Path] = []
+    for r in loaded:
+        if not r.steps.size:
+            skip(f"{r.path}: no evaluation rows yet (no {TRAIN_EVAL_FILE} or it is empty)")
+    try:
+        written.append(plot_eval_curve(loaded, out / "eval_curve.png"))
+    except ValueError as exc:
+        skip(f"eval_curve.png skipped: {exc}")
+    mastery = [r for r in loaded if r.metric == "mastery" and r.steps.size]
+    if mastery:
+        try:
+            written.append(plot_test_tasks(mastery, out / "test_tasks.png"))
+        except ValueError as exc:
+            skip(f"test_tasks.png skipped: {exc}")
+    for r in loaded:
+        stem = "" if single else "_" + _slug(f"{r.env}_{r.teacher_label}_seed{r.seed}")
+        if r.info.get("teacher") == "random":
+            continue  # the random teacher fits no mixture
+        for name, fn in (("mixtures", plot_training_mixtures), ("alpha", plot_training_alpha)):
+            if name == "alpha" and r.info.get("teacher") != "spalp":
+                continue
+            try:
+                written.append(fn(r, out / f"{name}{stem}.png"))
+            except ValueError as exc:
+                skip(f"{name}{stem}.png skipped: {exc}")
+    return written
+
+
 # ---------------------------------------------------------------------------- directories
 def _slug(text: str) -> str:
     s = re.sub(r"_+", "_", re.sub(r"[^A-Za-z0-9._=-]", "_", text)).strip("_")
@@ -653,6 +1125,12 @@ def plot_dir(
 ) -> list[Path]:
     """Write every applicable figure of a run or sweep directory; return the PNG paths.
 
+    * a ``spalp train`` run (``run.json`` and ``evaluation.csv``), or a folder with training runs
+      below it (e.g. ``runs/walker/`` with one run per teacher): ``eval_curve.png`` (all runs,
+      mean +- SE over seeds per teacher label), ``test_tasks.png`` (mastery runs, one panel
+      each), and per non-random run ``mixtures.png`` (:func:`plot_training_mixtures`) and for
+      SPALP ``alpha.png`` (:func:`plot_training_alpha`); below a folder these two get a
+      ``_<env>_<teacher>_seed<k>`` suffix. Runs still in the bootstrap are skipped with a message;
     * a sweep: ``curves.png`` over all runs; for the first seed of each teacher label of the first
       environment label (sorted): ``alpha_*.png`` (SPALP runs) and ``mixtures_*.png`` (runs with
       ``mixtures.npz`` and d >= 2);
@@ -666,6 +1144,19 @@ def plot_dir(
     p = Path(path)
     if not p.exists():
         raise ValueError(f"{p} does not exist")
+    out = Path(out_dir) if out_dir is not None else p / "figures"
+
+    def skip(msg: str) -> None:
+        if on_skip is None:
+            warnings.warn(msg, UserWarning, stacklevel=3)
+        else:
+            on_skip(msg)
+
+    if is_training_run_dir(p):
+        return _plot_training([p], out, True, skip)
+    training = [] if is_run_dir(p) else find_training_runs(p)
+    if training and not is_sweep_dir(p):
+        return _plot_training(training, out, False, skip)
     if is_run_dir(p):
         runs = [load_run(p)]
         detail = runs
@@ -681,18 +1172,11 @@ def plot_dir(
         detail = [firsts[t] for t in sorted(firsts)]
     else:
         raise ValueError(
-            f"{p} is neither a run directory (summary.json, or config.json with curve.csv) nor "
+            f"{p} is neither a run directory (summary.json, or config.json with curve.csv), "
+            "a training run (run.json and evaluation.csv), a folder of training runs, nor "
             "a sweep directory (sweep.json, or run directories below it)"
         )
-    out = Path(out_dir) if out_dir is not None else p / "figures"
-
-    def skip(msg: str) -> None:
-        if on_skip is None:
-            warnings.warn(msg, UserWarning, stacklevel=3)
-        else:
-            on_skip(msg)
-
-    written: list[Path] = []
+    written: list[Path] = _plot_training(training, out, False, skip) if training else []
     if any(r.x.size for r in runs):
         written.append(plot_curves(runs, out / "curves.png"))
     else:

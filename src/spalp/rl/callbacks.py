@@ -10,6 +10,8 @@
   ``eval/catch_rate_target`` ... for ball catching), appends the CSV row and then triggers its
   child callback (the checkpoint), so a checkpoint always follows its evaluation row.
 - :class:`ProgressBarCallback`: a tqdm bar with steps/s, episodes and the latest evaluation.
+- :class:`MixtureSnapshotCallback`: the teacher's mixture and fit window after every fit, in
+  ``mixtures.npz`` (the layout ``spalp plot`` reads).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from spalp.rl.evaluation import EvaluationLog, EvaluationResult, RateLog, Succes
 
 __all__ = [
     "CurriculumCheckpointCallback",
+    "MixtureSnapshotCallback",
     "ProgressBarCallback",
     "TeacherLoggerCallback",
     "TestSetEvalCallback",
@@ -308,3 +311,91 @@ class ProgressBarCallback(BaseCallback):
         if self.bar is not None:
             self._on_rollout_end()
             self.bar.close()
+
+
+class MixtureSnapshotCallback(BaseCallback):
+    """Keep every teacher fit's mixture and fit window in ``mixtures.npz`` (for ``spalp plot``).
+
+    At each step, a grown ``len(teacher.fits_)`` means the teacher has refitted: its new mixture
+    (``gmm_``) and the fit window (tasks in unit-cube coordinates and the ALP the teacher fitted,
+    rebuilt by :func:`spalp.experiments.plots.fit_window`, equal to ``window_alps()`` at the fit)
+    are added, and the whole file is rewritten atomically. Layout (the toy runner's):
+    ``fit_episodes`` (n,) int64, ``fit_steps`` (n,) int64 (env step at which it was seen),
+    ``fit{i}_weights`` (k,), ``fit{i}_means`` (k, d + 1), ``fit{i}_covariances`` (k, d + 1, d + 1),
+    ``fit{i}_X`` (w, d + 1), ``task_low`` / ``task_high`` (d,). Only the last fit's mixture is
+    kept by a teacher, so of several fits seen in one step only the newest is stored.
+
+    On a resumed run the snapshots of fits up to the checkpoint's last fit are kept and the later
+    ones (to be redone) dropped. A teacher without ``fits_`` (random) makes this a no-op.
+
+    Parameters
+    ----------
+    path:
+        The ``mixtures.npz`` file to write (``RUN_DIR/mixtures.npz``).
+    teacher:
+        The teacher being trained.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], teacher: Any):
+        super().__init__()
+        self.path, self.teacher = Path(path), teacher
+        self.snapshots: dict[str, Any] = {}
+        self.fit_episodes: list[int] = []
+        self.fit_steps: list[int] = []
+        self.n_fits_seen = 0
+        self.active = getattr(teacher, "fits_", None) is not None
+        if self.active:
+            self._load_existing()
+
+    def _load_existing(self) -> None:
+        """Keep the stored snapshots that the (resumed) teacher's fits still account for."""
+        import numpy as np
+
+        fits = self.teacher.fits_
+        self.n_fits_seen = len(fits)
+        if not self.path.is_file():
+            return
+        last = int(fits[-1]["episode"]) if fits else -1
+        with np.load(self.path) as npz:
+            data = {k: npz[k] for k in npz.files}
+        episodes = [int(e) for e in data.get("fit_episodes", [])]
+        steps = [int(s) for s in data.get("fit_steps", [-1] * len(episodes))]
+        for i, (e, s) in enumerate(zip(episodes, steps, strict=True)):
+            if e > last:
+                break
+            for key in ("weights", "means", "covariances", "X"):
+                name = f"fit{i}_{key}"
+                if name in data:
+                    self.snapshots[name] = data[name]
+            self.fit_episodes.append(e)
+            self.fit_steps.append(s)
+
+    def _on_step(self) -> bool:
+        if self.active and len(self.teacher.fits_) > self.n_fits_seen:
+            self.n_fits_seen = len(self.teacher.fits_)
+            self.snapshot()
+        return True
+
+    def snapshot(self) -> Path:
+        """Add the teacher's last fit and rewrite the file; returns its path."""
+        import io
+
+        import numpy as np
+
+        from spalp._atomic import atomic_write_bytes
+        from spalp.experiments.plots import snapshot_arrays
+
+        i = len(self.fit_episodes)
+        snapshot_arrays(self.teacher, self.snapshots, i)
+        self.fit_episodes.append(int(self.teacher.fits_[-1]["episode"]))
+        self.fit_steps.append(int(self.num_timesteps))
+        data = {
+            **self.snapshots,
+            "fit_episodes": np.asarray(self.fit_episodes, dtype=np.int64),
+            "fit_steps": np.asarray(self.fit_steps, dtype=np.int64),
+            "task_low": np.asarray(self.teacher.task_space.low, dtype=np.float64),
+            "task_high": np.asarray(self.teacher.task_space.high, dtype=np.float64),
+        }
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **data)
+        return atomic_write_bytes(self.path, buf.getvalue())

@@ -298,6 +298,7 @@ def train(
 
     from spalp.rl.callbacks import (
         CurriculumCheckpointCallback,
+        MixtureSnapshotCallback,
         ProgressBarCallback,
         TeacherLoggerCallback,
         TestSetEvalCallback,
@@ -429,6 +430,8 @@ def train(
             evaluate_fn, eval_every, log, callback_after_eval=checkpoint, last_step=start
         )
         callbacks = [TeacherLoggerCallback(teacher, venv), evaluation]
+        # Every teacher fit's mixture and window, for `spalp plot` (no-op for the random teacher).
+        callbacks.append(MixtureSnapshotCallback(run_dir / "mixtures.npz", teacher))
         if progress:
             callbacks.append(ProgressBarCallback(steps, start, evaluation, teacher))
         remaining = steps - start
