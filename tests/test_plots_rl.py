@@ -145,7 +145,8 @@ def test_parent_folder_one_figure_per_kind(walker, tmp_path: Path) -> None:
     written = {p.name for p in plots.plot_dir(root, tmp_path, on_skip=msgs.append)}
     assert {"eval_curve.png", "test_tasks.png"} <= written
     assert "mixtures_stump-tracks_alp-gmm_seed0.png" in written
-    assert "alpha_stump-tracks_spalp_rb=-0.4_seed1.png" in written
+    assert "alpha_stump-tracks_spalp_rb=-0.4_seed0.png" in written
+    assert not any("seed1" in n for n in written)  # teacher figures: first seed per label only
     assert not any("random" in n for n in written if n.startswith("mixtures"))
     for name in written:
         _assert_png(tmp_path / name)
@@ -294,3 +295,16 @@ def test_snapshot_callback_in_sb3_training(tmp_path: Path) -> None:
     assert len(teacher.fits_) >= 1
     with np.load(tmp_path / "mixtures.npz") as npz:
         assert npz["fit_episodes"].tolist() == [int(f["episode"]) for f in teacher.fits_]
+
+
+def test_rl_sweep_gets_training_figures(tmp_path: Path) -> None:
+    """A sweep of RL runs (``RUN_DIR/summary.json``, the training in ``RUN_DIR/train``)."""
+    sweep = tmp_path / "sweep"
+    run = sweep / "stump-tracks" / "alp-gmm" / "seed0"
+    _write_train_run(run / "train", "alp-gmm", episodes=120)
+    (sweep / "sweep.json").write_text("{}")
+    (run / "summary.json").write_text(json.dumps({"final_mastered": 0.0}))
+    msgs: list[str] = []
+    written = {p.name for p in plots.plot_dir(sweep, tmp_path / "fig", on_skip=msgs.append)}
+    assert {"eval_curve.png", "test_tasks.png", "squash.png"} <= written
+    assert "mixtures_stump-tracks_alp-gmm_seed0.png" in written

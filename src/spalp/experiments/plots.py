@@ -5,6 +5,10 @@ A *run directory* holds ``config.json`` and usually ``summary.json``, ``curve.cs
 (one row per teacher fit) and ``mixtures.npz`` (the mixture and its fit window at every fit).
 A *sweep directory* holds ``sweep.json`` and run directories at any depth; they are found by
 their ``summary.json``.
+A *training run* (``spalp train``, :mod:`spalp.rl.train`) holds ``run.json``, ``evaluation.csv``
+and ``checkpoints/teacher_<step>.npz``, and ``mixtures.npz`` when
+:class:`spalp.rl.callbacks.MixtureSnapshotCallback` recorded the fits; a folder with training runs
+below it (``runs/walker/``) is plotted as one group.
 
 Figures:
 
@@ -17,7 +21,10 @@ Figures:
   2-sigma ellipses, at three fits (the paper's "Different sampling behaviors").
 * :func:`plot_squash` and :func:`plot_squash_alp`: the squashing function ``f_a`` (paper Figs. 3
   and 1).
-* :func:`plot_dir`: all applicable figures of a run or sweep directory.
+* :func:`plot_eval_curve`, :func:`plot_test_tasks`, :func:`plot_training_mixtures`,
+  :func:`plot_training_alpha`: the same for training runs (evaluation curves against env steps,
+  the walker's test tasks over the task space, mixtures from snapshots or checkpoints, alpha).
+* :func:`plot_dir`: all applicable figures of a run, training run or sweep directory.
 
 matplotlib (the ``plot`` extra) is imported lazily inside the functions, with the Agg backend.
 """
@@ -42,18 +49,31 @@ import numpy as np
 from spalp.teachers.spalp import squash
 
 __all__ = [
+    "PAPER_MIXTURE_EPISODES",
     "Run",
+    "TrainingRun",
     "add_plot_parser",
+    "checkpoint_teachers",
     "find_runs",
+    "find_training_runs",
+    "fit_window",
     "is_run_dir",
     "is_sweep_dir",
+    "is_training_run_dir",
     "load_run",
+    "load_training_run",
+    "mixtures_from_checkpoints",
     "plot_alpha",
     "plot_curves",
     "plot_dir",
+    "plot_eval_curve",
     "plot_mixtures",
     "plot_squash",
     "plot_squash_alp",
+    "plot_test_tasks",
+    "plot_training_alpha",
+    "plot_training_mixtures",
+    "snapshot_arrays",
 ]
 
 PathLike = str | os.PathLike[str]
@@ -838,8 +858,9 @@ def plot_test_tasks(runs: Iterable[PathLike | TrainingRun], out_png: PathLike) -
     """The walker's test tasks over the 2-D task space at each run's last evaluation.
 
     One panel per run: each test task at its (``stump_height``, ``obstacle_spacing``) coordinates,
-    coloured by its return (one diverging colour scale over all panels, centred on the mastery
-    threshold), drawn as a filled circle when mastered (return > threshold) and as a cross when not.
+    coloured by its return (one colour scale over the profile's return range for all panels; the
+    threshold is marked on the colour bar), drawn as a black-edged circle when mastered
+    (return > threshold) and as a cross when not.
     Raises ``ValueError`` when no run has a mastery evaluation row, or the task space is not 2-D.
     """
     loaded = [r if isinstance(r, TrainingRun) else load_training_run(r) for r in runs]
@@ -864,13 +885,14 @@ def plot_test_tasks(runs: Iterable[PathLike | TrainingRun], out_png: PathLike) -
         panels.append((r, tasks, names, threshold, reward_range, returns))
 
     plt = _pyplot()
-    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
 
     lo = min(p[4][0] for p in panels)
     hi = max(p[4][1] for p in panels)
     thr = panels[0][3]
-    norm = TwoSlopeNorm(vcenter=thr, vmin=min(lo, thr - 1.0), vmax=max(hi, thr + 1.0))
-    cmap = plt.get_cmap("RdYlGn")
+    norm = Normalize(vmin=min(lo, thr - 1.0), vmax=max(hi, thr + 1.0))
+    cmap = plt.get_cmap("viridis")
     n = len(panels)
     ncols = min(n, 3)
     nrows = math.ceil(n / ncols)
@@ -880,9 +902,9 @@ def plot_test_tasks(runs: Iterable[PathLike | TrainingRun], out_png: PathLike) -
         good = returns > threshold
         clipped = np.clip(returns, norm.vmin, norm.vmax)
         ax.scatter(tasks[good, 0], tasks[good, 1], c=clipped[good], cmap=cmap, norm=norm,
-                   marker="o", s=60, edgecolors="k", linewidths=0.8, label="mastered")
+                   marker="o", s=70, edgecolors="k", linewidths=1.2)
         ax.scatter(tasks[~good, 0], tasks[~good, 1], c=clipped[~good], cmap=cmap, norm=norm,
-                   marker="X", s=55, edgecolors="0.3", linewidths=0.4, label="not mastered")
+                   marker="X", s=55, edgecolors="none")
         step = int(r.steps[-1])
         ax.set_title(f"{r.teacher_label} | seed {r.seed}\nstep {step}: "
                      f"{int(good.sum())}/{good.size} mastered (return > {threshold:g})",
@@ -890,11 +912,18 @@ def plot_test_tasks(runs: Iterable[PathLike | TrainingRun], out_png: PathLike) -
         ax.set_xlabel(str(names[0]))
         ax.set_ylabel(str(names[1]))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize="x-small", loc="upper right")
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-    fig.colorbar(sm, ax=axes.ravel().tolist(), label="episode return (clipped to the range)")
+    bar = fig.colorbar(sm, ax=axes.ravel().tolist(), label="episode return (clipped to the range)")
+    bar.ax.axhline(thr, color="k", lw=1.5)
+    bar.ax.text(1.05, thr, " mastery", transform=bar.ax.get_yaxis_transform(), va="center",
+                fontsize="x-small")
+    fig.legend(handles=[
+        Line2D([], [], marker="o", ls="", mfc="0.8", mec="k", mew=1.2, ms=8,
+               label=f"mastered (return > {thr:g})"),
+        Line2D([], [], marker="X", ls="", color="0.5", ms=8, label="not mastered"),
+    ], loc="outside lower center", ncol=2, fontsize="small")
     fig.suptitle(f"Test tasks at the last evaluation — {panels[0][0].env}")
     return _save(fig, out_png)
 
@@ -1088,7 +1117,12 @@ def _plot_training(
             written.append(plot_test_tasks(mastery, out / "test_tasks.png"))
         except ValueError as exc:
             skip(f"test_tasks.png skipped: {exc}")
-    for r in loaded:
+    # Teacher figures for the first seed of each (env, teacher label), as for toy sweeps: they
+    # show one curriculum each, and loading every checkpoint of every seed would be slow.
+    firsts: dict[tuple[str, str], TrainingRun] = {}
+    for r in sorted(loaded, key=lambda r: (r.seed, str(r.path))):
+        firsts.setdefault((r.env, r.teacher_label), r)
+    for r in sorted(firsts.values(), key=lambda r: str(r.path)):
         stem = "" if single else "_" + _slug(f"{r.env}_{r.teacher_label}_seed{r.seed}")
         if r.info.get("teacher") == "random":
             continue  # the random teacher fits no mixture
@@ -1128,9 +1162,10 @@ def plot_dir(
     * a ``spalp train`` run (``run.json`` and ``evaluation.csv``), or a folder with training runs
       below it (e.g. ``runs/walker/`` with one run per teacher): ``eval_curve.png`` (all runs,
       mean +- SE over seeds per teacher label), ``test_tasks.png`` (mastery runs, one panel
-      each), and per non-random run ``mixtures.png`` (:func:`plot_training_mixtures`) and for
-      SPALP ``alpha.png`` (:func:`plot_training_alpha`); below a folder these two get a
-      ``_<env>_<teacher>_seed<k>`` suffix. Runs still in the bootstrap are skipped with a message;
+      each), and for the first seed of each non-random teacher label ``mixtures.png``
+      (:func:`plot_training_mixtures`) and for SPALP ``alpha.png`` (:func:`plot_training_alpha`);
+      below a folder these two get a ``_<env>_<teacher>_seed<k>`` suffix. Runs still in the
+      bootstrap are skipped with a message. A sweep of RL runs gets these besides its own;
     * a sweep: ``curves.png`` over all runs; for the first seed of each teacher label of the first
       environment label (sorted): ``alpha_*.png`` (SPALP runs) and ``mixtures_*.png`` (runs with
       ``mixtures.npz`` and d >= 2);
@@ -1222,9 +1257,10 @@ def add_plot_parser(subparsers: Any) -> argparse.ArgumentParser:
     """
     p = subparsers.add_parser(
         "plot",
-        help="write PNG figures of a run or sweep directory",
-        description="Write PNG figures (curves, alpha, mixtures, squashing) of a run or sweep "
-        "directory; prints the paths written.",
+        help="write PNG figures of a run, training run or sweep directory",
+        description="Write PNG figures (curves, alpha, mixtures, squashing) of a toy run or sweep "
+        "directory, or (eval_curve, test_tasks, mixtures, alpha) of a `spalp train` run or a "
+        "folder of them; prints the paths written.",
     )
     p.add_argument("path", metavar="RUN_OR_SWEEP_DIR", help="a run or sweep directory")
     p.add_argument("--out", metavar="DIR", default=None,
