@@ -133,7 +133,10 @@ def _sac_steps_per_second(with_teacher: str | None, steps: int, seed: int) -> fl
         if with_teacher == "spalp":
             options["reward_bound"] = -0.1
         teacher = make(with_teacher, space, seed=seed, **options)
-        venv = make_curriculum_vec_env("spalp/StumpTracks-v0", teacher, n_envs=n_envs, seed=seed)
+        inner = make_curriculum_vec_env("spalp/StumpTracks-v0", teacher, n_envs=n_envs, seed=seed)
+        # Time the glue: outer timer around CurriculumVecEnv, inner timer around the SB3 vec env.
+        inner.venv = _TimedVecEnv(inner.venv)
+        venv = _TimedVecEnv(inner)
     model = SAC(
         "MlpPolicy",
         venv,
@@ -151,8 +154,46 @@ def _sac_steps_per_second(with_teacher: str | None, steps: int, seed: int) -> fl
     start = time.perf_counter()
     model.learn(total_timesteps=steps)
     elapsed = time.perf_counter() - start
+    if with_teacher is not None:
+        glue = venv.seconds - inner.venv.seconds  # CurriculumVecEnv's own work, teacher included
+        _SHARES.setdefault(with_teacher, []).append(100 * glue / elapsed)
     venv.close()
     return steps / elapsed
+
+
+_SHARES: dict[str, list[float]] = {}
+
+
+def _timed_vec_env_class():
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class TimedVecEnv(VecEnvWrapper):
+        """Accumulates the wall time spent in reset and step_wait of the wrapped vec env."""
+
+        def __init__(self, venv):
+            super().__init__(venv)
+            self.seconds = 0.0
+
+        def reset(self):
+            t = time.perf_counter()
+            out = self.venv.reset()
+            self.seconds += time.perf_counter() - t
+            return out
+
+        def step_wait(self):
+            t = time.perf_counter()
+            out = self.venv.step_wait()
+            self.seconds += time.perf_counter() - t
+            return out
+
+        def __getattr__(self, name):
+            return getattr(self.venv, name)
+
+    return TimedVecEnv
+
+
+def _TimedVecEnv(venv):
+    return _timed_vec_env_class()(venv)
 
 
 def section_sac(args: argparse.Namespace) -> None:
@@ -165,12 +206,20 @@ def section_sac(args: argparse.Namespace) -> None:
             results[name].append(_sac_steps_per_second(teacher, steps, seed=rep))
     base = statistics.median(results["no teacher (uniform tasks)"])
     print(f"== sac: SAC training steps/s ({steps} steps x {args.sac_reps} reps, 2 envs, 1 thread)")
+    print("   (end-to-end ratios mix in run-to-run noise: other tasks, other terrains, other SAC")
+    print("    trajectories; the direct share below times the curriculum glue + teacher itself)")
     print(f"{'case':<30} {'median':>9} {'min':>9} {'max':>9} {'teacher cost':>13}")
     for name, values in results.items():
         med = statistics.median(values)
         print(
             f"{name:<30} {med:>9.1f} {min(values):>9.1f} {max(values):>9.1f} "
             f"{100 * (base / med - 1):>12.1f}%"
+        )
+    for name, shares in _SHARES.items():
+        print(
+            f"{name}: share of training wall time inside CurriculumVecEnv (teacher sample/update, "
+            f"task queueing, pairing checks): median {statistics.median(shares):.2f}% "
+            f"(max {max(shares):.2f}%)"
         )
 
 
