@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from spalp._progress import progress_bar
 from spalp.experiments.io import read_json, write_json
 from spalp.experiments.runs import (
     FAILED,
@@ -349,13 +350,7 @@ def _run_local(
 
 
 def _bar(total: int, initial: int, enabled: bool):
-    if not enabled:
-        return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, initial=initial, desc="runs", unit="run", file=sys.stderr)
+    return progress_bar(total, enabled, initial=initial, desc="runs", unit="run", file=sys.stderr)
 
 
 def _tick(bar) -> None:

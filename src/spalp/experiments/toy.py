@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from spalp._progress import progress_bar
 from spalp.envs.hypercube import HypercubeEnv
 from spalp.experiments.io import write_csv, write_npz
 from spalp.experiments.runs import RunSpec, register_run_kind
@@ -28,16 +29,6 @@ def make_toy_teacher(spec: RunSpec, env: HypercubeEnv):
     return make(spec.teacher["name"], env.task_space, seed=spec.seed, **options)
 
 
-def _progress(total: int, enabled: bool, desc: str):
-    if not enabled:
-        return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, desc=desc, unit="ep", leave=False, mininterval=0.5)
-
-
 @register_run_kind("toy")
 def run_toy(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str, Any]:
     """Run ``spec.episodes`` episodes; write curve, fits, mixtures and the teacher state."""
@@ -47,7 +38,8 @@ def run_toy(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str
     snapshots: dict[str, np.ndarray] = {}
     fit_episodes: list[int] = []
     curve: list[tuple[int, float]] = [(0, env.score())]
-    bar = _progress(spec.episodes, progress, spec.labels.get("teacher", spec.teacher["name"]))
+    desc = spec.labels.get("teacher", spec.teacher["name"])
+    bar = progress_bar(spec.episodes, progress, desc=desc, unit="ep", leave=False, mininterval=0.5)
     n_fits = 0
     for episode in range(1, spec.episodes + 1):
         task = teacher.sample()
