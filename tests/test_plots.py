@@ -13,24 +13,10 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
+from _helpers import assert_png, write_csv
 from spalp import TaskSpace
 from spalp.experiments import plots
 from spalp.teachers import make
-
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-def _assert_png(path: Path) -> None:
-    assert path.is_file(), path
-    data = path.read_bytes()
-    assert data[:8] == PNG_MAGIC and len(data) > 5000, (path, len(data))
-
-
-def _write_csv(path: Path, header: list[str], rows: list[list[object]]) -> None:
-    with path.open("w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
 
 
 def _write_run(
@@ -100,15 +86,15 @@ def _write_run(
     }
     (run_dir / "config.json").write_text(json.dumps(config))
     if curve_kind == "curve":
-        _write_csv(run_dir / "curve.csv", ["episode", "mastered"], curve_rows)
+        write_csv(run_dir / "curve.csv", ["episode", "mastered"], curve_rows)
     else:
-        _write_csv(run_dir / "eval.csv", ["step", "mastered", "return"],
+        write_csv(run_dir / "eval.csv", ["step", "mastered", "return"],
                    [[100 * e, m, 0.0] for e, m in curve_rows])
     if teacher != "random":
         header = ["episode", "k", "mean_alp", "criterion"]
         if teacher == "spalp":
             header += ["alpha", "regularized", "mean_reward"]
-        _write_csv(run_dir / "fits.csv", header, fit_rows)
+        write_csv(run_dir / "fits.csv", header, fit_rows)
         arrays["fit_episodes"] = np.array([r[0] for r in fit_rows])
         arrays["task_low"], arrays["task_high"] = low, high
         np.savez_compressed(run_dir / "mixtures.npz", **arrays)
@@ -146,14 +132,14 @@ def test_fixture_spalp_run_switches_squashing(spalp_run: Path) -> None:
 def test_plot_curves_sweep(sweep: Path, tmp_path: Path) -> None:
     runs = plots.find_runs(sweep)
     assert len(runs) == 8
-    _assert_png(plots.plot_curves(runs, tmp_path / "curves.png"))
+    assert_png(plots.plot_curves(runs, tmp_path / "curves.png"))
 
 
 def test_plot_curves_eval_csv_and_single_seed(tmp_path: Path) -> None:
     run = _write_run(tmp_path / "rl", teacher="random", episodes=1000, curve_kind="eval")
     loaded = plots.load_run(run)
     assert loaded.x_name == "environment steps" and loaded.x[0] == 50000
-    _assert_png(plots.plot_curves([loaded], tmp_path / "c.png"))
+    assert_png(plots.plot_curves([loaded], tmp_path / "c.png"))
 
 
 def test_mean_se_uneven_seeds() -> None:
@@ -168,7 +154,7 @@ def test_mean_se_uneven_seeds() -> None:
 
 
 def test_plot_alpha(spalp_run: Path, tmp_path: Path) -> None:
-    _assert_png(plots.plot_alpha(spalp_run, tmp_path / "alpha.png"))
+    assert_png(plots.plot_alpha(spalp_run, tmp_path / "alpha.png"))
 
 
 def test_plot_alpha_hand_made_off_periods(tmp_path: Path) -> None:
@@ -178,10 +164,10 @@ def test_plot_alpha_hand_made_off_periods(tmp_path: Path) -> None:
         on = i % 4 in (0, 1)
         alpha = 0.3 * (i + 1) if on else math.inf
         rows.append([250 * (i + 1), 2, 0.1, -5.0, alpha, int(on), -0.5 if on else -0.3])
-    _write_csv(run / "fits.csv",
+    write_csv(run / "fits.csv",
                ["episode", "k", "mean_alp", "criterion", "alpha", "regularized", "mean_reward"],
                rows)
-    _assert_png(plots.plot_alpha(run, tmp_path / "alpha.png"))
+    assert_png(plots.plot_alpha(run, tmp_path / "alpha.png"))
     ep = np.array([r[0] for r in rows], dtype=float)
     off = np.array([not r[5] for r in rows])
     assert plots._off_spans(ep, off, 3250.0) == [(750.0, 1250.0), (1750.0, 2250.0),
@@ -190,10 +176,10 @@ def test_plot_alpha_hand_made_off_periods(tmp_path: Path) -> None:
 
 def test_plot_alpha_never_on(tmp_path: Path) -> None:
     run = _write_run(tmp_path / "r", teacher="random", episodes=500)
-    _write_csv(run / "fits.csv",
+    write_csv(run / "fits.csv",
                ["episode", "k", "mean_alp", "criterion", "alpha", "regularized", "mean_reward"],
                [[250, 2, 0.1, -5.0, "inf", 0, -0.1], [500, 2, 0.1, -5.0, "inf", 0, -0.1]])
-    _assert_png(plots.plot_alpha(run, tmp_path / "alpha.png"))
+    assert_png(plots.plot_alpha(run, tmp_path / "alpha.png"))
 
 
 def test_plot_alpha_rejects_non_spalp(sweep: Path, tmp_path: Path) -> None:
@@ -206,8 +192,8 @@ def test_plot_alpha_rejects_non_spalp(sweep: Path, tmp_path: Path) -> None:
 
 
 def test_plot_mixtures(spalp_run: Path, tmp_path: Path) -> None:
-    _assert_png(plots.plot_mixtures(spalp_run, tmp_path / "m.png"))
-    _assert_png(plots.plot_mixtures(spalp_run, tmp_path / "m2.png", episodes=(250, 3000, 6000)))
+    assert_png(plots.plot_mixtures(spalp_run, tmp_path / "m.png"))
+    assert_png(plots.plot_mixtures(spalp_run, tmp_path / "m2.png", episodes=(250, 3000, 6000)))
 
 
 def test_nearest_fits() -> None:
@@ -242,7 +228,7 @@ def _write_fake_mixture_run(run_dir: Path, d: int) -> Path:
 
 
 def test_plot_mixtures_d3_projects_and_d1_errors(tmp_path: Path) -> None:
-    _assert_png(plots.plot_mixtures(_write_fake_mixture_run(tmp_path / "d3", 3),
+    assert_png(plots.plot_mixtures(_write_fake_mixture_run(tmp_path / "d3", 3),
                                     tmp_path / "m3.png"))
     with pytest.raises(ValueError, match="dimension >= 2"):
         plots.plot_mixtures(_write_fake_mixture_run(tmp_path / "d1", 1), tmp_path / "m1.png")
@@ -255,8 +241,8 @@ def test_plot_mixtures_rejects_random(sweep: Path, tmp_path: Path) -> None:
 
 
 def test_plot_squash(tmp_path: Path) -> None:
-    _assert_png(plots.plot_squash(tmp_path / "s.png"))
-    _assert_png(plots.plot_squash_alp(tmp_path / "sa.png", alpha=0.5))
+    assert_png(plots.plot_squash(tmp_path / "s.png"))
+    assert_png(plots.plot_squash_alp(tmp_path / "sa.png", alpha=0.5))
     with pytest.raises(ValueError, match="alphas"):
         plots.plot_squash(tmp_path / "s.png", alphas=(0.5, -1))
     with pytest.raises(ValueError, match="alpha"):
@@ -278,7 +264,7 @@ def test_plot_dir_sweep(sweep: Path, tmp_path: Path) -> None:
     ]
     for p in paths:
         assert p.parent == out
-        _assert_png(p)
+        assert_png(p)
 
 
 def test_plot_dir_single_run_default_out(tmp_path: Path) -> None:

@@ -6,7 +6,6 @@ ball-catching layouts, and teacher checkpoints of real teachers driven by a synt
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 from types import SimpleNamespace
@@ -17,28 +16,15 @@ import pytest
 pytest.importorskip("matplotlib")
 pytest.importorskip("stable_baselines3")
 
+from _helpers import assert_png, write_csv
 from spalp import TaskSpace
 from spalp.experiments import plots
 from spalp.rl.callbacks import MixtureSnapshotCallback
 from spalp.teachers import Teacher, make
 
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SPACE = TaskSpace([0.0, 0.0], [3.0, 6.0], names=["stump_height", "obstacle_spacing"])
 FIT_RATE = 40
 STEPS_PER_EPISODE = 100  # fake env steps per episode: checkpoint step = episodes * 100
-
-
-def _assert_png(path: Path) -> None:
-    assert path.is_file(), path
-    data = path.read_bytes()
-    assert data[:8] == PNG_MAGIC and len(data) > 5000, (path, len(data))
-
-
-def _write_csv(path: Path, header: list[str], rows: list[list[float]]) -> None:
-    with path.open("w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
 
 
 def _reward(task: np.ndarray, episode: int) -> float:
@@ -114,7 +100,7 @@ def _write_train_run(
                   "mean_return_uniform"]
         rows = [[s, 10.0 * j + rng.uniform(0, 5), 5.0 * j, -10.0 + j, -20.0 + j]
                 for j, s in enumerate(steps)]
-    _write_csv(run_dir / "evaluation.csv", header, rows)
+    write_csv(run_dir / "evaluation.csv", header, rows)
     return truth
 
 
@@ -135,7 +121,7 @@ def test_single_walker_run_writes_every_figure(walker, tmp_path: Path) -> None:
     names = sorted(p.name for p in written)
     assert names == ["alpha.png", "eval_curve.png", "mixtures.png", "test_tasks.png"], msgs
     for p in written:
-        _assert_png(p)
+        assert_png(p)
     assert msgs == []
 
 
@@ -149,7 +135,7 @@ def test_parent_folder_one_figure_per_kind(walker, tmp_path: Path) -> None:
     assert not any("seed1" in n for n in written)  # teacher figures: first seed per label only
     assert not any("random" in n for n in written if n.startswith("mixtures"))
     for name in written:
-        _assert_png(tmp_path / name)
+        assert_png(tmp_path / name)
     # The spalp label has two seeds: one line with n=2.
     runs = [plots.load_training_run(p) for p in plots.find_training_runs(root)]
     assert sorted(r.teacher_label for r in runs).count("spalp(rb=-0.4)") == 2
@@ -264,9 +250,9 @@ def test_snapshot_callback_writes_every_fit(tmp_path: Path) -> None:
     # The run directory then plots from mixtures.npz (every fit) instead of the checkpoints.
     run = tmp_path / "run"
     (run / "run.json").write_text(json.dumps({"env": "stump-tracks", "teacher": "spalp"}))
-    _write_csv(run / "evaluation.csv", ["step"], [[1000]])
+    write_csv(run / "evaluation.csv", ["step"], [[1000]])
     out = plots.plot_training_mixtures(run, tmp_path / "m.png")
-    _assert_png(out)
+    assert_png(out)
 
 
 def test_snapshot_callback_noop_for_random(tmp_path: Path) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -20,8 +19,8 @@ gym = pytest.importorskip("gymnasium")
 from stable_baselines3 import SAC  # noqa: E402
 
 import spalp.envs  # noqa: E402, F401 - registers spalp/BallCatching-v0
+from _helpers import rl_cli  # noqa: E402
 from spalp.envs import ball_catching as bc  # noqa: E402
-from spalp.rl.cli import add_evaluate_parser, add_train_parser  # noqa: E402
 from spalp.rl.config import load_config, resolve_config  # noqa: E402
 from spalp.rl.evaluation import (  # noqa: E402
     BALL_CATCHING_TARGET_SEED,
@@ -56,15 +55,6 @@ device = "cpu"
 [evaluation]
 n_tasks = 4
 """
-
-
-def cli(*argv: str) -> int:
-    parser = argparse.ArgumentParser(prog="spalp")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_train_parser(sub)
-    add_evaluate_parser(sub)
-    args = parser.parse_args(list(argv))
-    return args.func(args)
 
 
 def fresh_model(profile, seed: int = 0) -> SAC:
@@ -199,7 +189,7 @@ def test_smoke_training_and_evaluate(tmp_path, capsys):
     config = tmp_path / "tiny.toml"
     config.write_text(TINY, encoding="utf-8")
     out = tmp_path / "run"
-    code = cli(
+    code = rl_cli(
         "train", "ball-catching", "--teacher", "spalp", "--steps", "300", "--eval-every", "150",
         "--seed", "3", "--out", str(out), "--config", str(config), "--no-progress",
     )  # fmt: skip
@@ -228,7 +218,7 @@ def test_smoke_training_and_evaluate(tmp_path, capsys):
     assert np.abs(late.predict(obs, deterministic=True)[0]).max() > 0
 
     capsys.readouterr()
-    assert cli("evaluate", str(out)) == 0
+    assert rl_cli("evaluate", str(out)) == 0
     assert "% mastered (" in capsys.readouterr().out
     with (out / "reevaluation.csv").open(newline="") as f:
         reader = csv.DictReader(f)
@@ -238,7 +228,7 @@ def test_smoke_training_and_evaluate(tmp_path, capsys):
     assert again[0] == rows[-1]
 
     # Resuming continues the trained policy (no second hold-position reset) and the CSV.
-    code = cli(
+    code = rl_cli(
         "train", "ball-catching", "--teacher", "spalp", "--steps", "400", "--eval-every", "150",
         "--seed", "3", "--out", str(out), "--resume", "--no-progress",
     )  # fmt: skip

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 
@@ -18,6 +17,7 @@ from stable_baselines3 import SAC  # noqa: E402
 from stable_baselines3.common.callbacks import CallbackList  # noqa: E402
 from stable_baselines3.common.logger import configure  # noqa: E402
 
+from _helpers import rl_cli  # noqa: E402
 from spalp import TaskSpace  # noqa: E402
 from spalp.rl.callbacks import (  # noqa: E402
     CurriculumCheckpointCallback,
@@ -26,7 +26,6 @@ from spalp.rl.callbacks import (  # noqa: E402
     TestSetEvalCallback,
     latest_checkpoint,
 )
-from spalp.rl.cli import add_evaluate_parser, add_train_parser  # noqa: E402
 from spalp.rl.config import SAC_DEFAULTS, load_config, resolve_config  # noqa: E402
 from spalp.rl.evaluation import (  # noqa: E402
     STUMP_TRACKS_SEED,
@@ -62,15 +61,6 @@ max_episode_steps = 60
 n_tasks = 2
 max_episode_steps = 40
 """
-
-
-def cli(*argv: str) -> int:
-    parser = argparse.ArgumentParser(prog="spalp")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_train_parser(sub)
-    add_evaluate_parser(sub)
-    args = parser.parse_args(list(argv))
-    return args.func(args)
 
 
 # ---------------------------------------------------------------------- config and profiles
@@ -260,7 +250,7 @@ def test_train_resume_and_evaluate_through_the_cli(tmp_path, tiny_config, capsys
     base = ["train", "stump-tracks", "--teacher", "spalp", "--reward-bound", "-0.1",
             "--eval-every", "500", "--n-envs", "2", "--seed", "0", "--out", str(out),
             "--config", str(tiny_config), "--no-progress"]
-    assert cli(*base, "--steps", "1500") == 0
+    assert rl_cli(*base, "--steps", "1500") == 0
     run = json.loads((out / "run.json").read_text())
     assert run["teacher_options"]["reward_bound"] == -0.1
     assert run["teacher_options"]["reward_range"] == [-150.0, 350.0]
@@ -279,7 +269,7 @@ def test_train_resume_and_evaluate_through_the_cli(tmp_path, tiny_config, capsys
     (ckpt / "latest.json").write_text(json.dumps({"step": 1000, "state": "state_1000.json"}))
     saved = Teacher.load(ckpt / "teacher_1000.npz")
     # Resume in worker processes this time: the vec env kind may change between sessions.
-    assert cli(*base, "--steps", "2000", "--resume", "--vec-env", "subproc") == 0
+    assert rl_cli(*base, "--steps", "2000", "--resume", "--vec-env", "subproc") == 0
     assert [r["step"] for r in log.rows()] == [500, 1000, 1500, 2000]  # 1500 redone, once
     final = Teacher.load(ckpt / "teacher_2000.npz")
     assert final.n_episodes_ > saved.n_episodes_
@@ -296,7 +286,7 @@ def test_train_resume_and_evaluate_through_the_cli(tmp_path, tiny_config, capsys
         assert {"teacher/alpha", "teacher/n_episodes", "eval/percent_mastered"} <= tags
 
     capsys.readouterr()
-    assert cli("evaluate", str(out)) == 0
+    assert rl_cli("evaluate", str(out)) == 0
     assert "% mastered (" in capsys.readouterr().out
     assert [r["step"] for r in EvaluationLog(out / "reevaluation.csv", 2).rows()] == [2000]
 
@@ -314,7 +304,7 @@ def test_train_resume_and_evaluate_through_the_cli(tmp_path, tiny_config, capsys
 def test_train_bad_input(tmp_path, tiny_config, capsys, extra, match):
     argv = ["train", "stump-tracks", "--steps", "100", "--eval-every", "50",
             "--out", str(tmp_path / "r"), "--config", str(tiny_config), "--no-progress", *extra]
-    assert cli(*argv) == 2
+    assert rl_cli(*argv) == 2
     assert match in capsys.readouterr().err
 
 
@@ -323,16 +313,16 @@ def test_train_refuses_unknown_env_key_and_existing_run(tmp_path, capsys):
     cfg.write_text("[sac]\nlearning_rat = 0.1\n")
     argv = ["train", "stump-tracks", "--teacher", "random", "--steps", "10", "--eval-every", "5",
             "--out", str(tmp_path / "r"), "--no-progress"]
-    assert cli(*argv, "--config", str(cfg)) == 2
+    assert rl_cli(*argv, "--config", str(cfg)) == 2
     assert "unknown key 'learning_rat'" in capsys.readouterr().err
     (tmp_path / "r").mkdir()
     (tmp_path / "r" / "run.json").write_text("{}")
-    assert cli(*argv) == 2
+    assert rl_cli(*argv) == 2
     assert "already holds a run" in capsys.readouterr().err
     argv[1] = "walker"
-    assert cli(*argv) == 2
+    assert rl_cli(*argv) == 2
     assert "unknown environment 'walker'" in capsys.readouterr().err
-    assert cli("evaluate", str(tmp_path / "nothing")) == 2
+    assert rl_cli("evaluate", str(tmp_path / "nothing")) == 2
 
 
 def test_teacher_options_layering():
@@ -358,6 +348,6 @@ def test_bad_teacher_option_leaves_no_run(tmp_path, capsys):
     out = tmp_path / "r"
     argv = ["train", "stump-tracks", "--teacher", "alp-gmm", "--steps", "10", "--eval-every", "5",
             "--out", str(out), "--config", str(cfg), "--no-progress"]
-    assert cli(*argv) == 2
+    assert rl_cli(*argv) == 2
     assert "fit_rat" in capsys.readouterr().err
     assert not out.exists()

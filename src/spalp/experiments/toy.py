@@ -24,7 +24,7 @@ TOY_REWARD_RANGE = (0.0, 1.0)
 def make_toy_teacher(spec: RunSpec, env: HypercubeEnv):
     """The teacher of a toy run, seeded with the run's seed."""
     options = dict(spec.teacher.get("options", {}))
-    if spec.teacher["name"] in ("spalp",):
+    if spec.teacher["name"] == "spalp":
         options.setdefault("reward_range", TOY_REWARD_RANGE)
     return make(spec.teacher["name"], env.task_space, seed=spec.seed, **options)
 

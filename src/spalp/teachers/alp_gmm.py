@@ -333,7 +333,7 @@ class ALPGMM(Teacher):
 
     def _get_arrays(self) -> dict[str, np.ndarray]:
         arrays = self.history_.arrays()
-        keys = self._fit_keys()
+        keys = self._FIT_KEYS
         arrays["fits"] = np.array(
             [[f[key] for key in keys] for f in self.fits_], dtype=np.float64
         ).reshape(len(self.fits_), len(keys))
@@ -344,13 +344,10 @@ class ALPGMM(Teacher):
             arrays["gmm_scores"] = self.gmm_.scores
         return arrays
 
-    def _fit_keys(self) -> tuple[str, ...]:
-        return self._FIT_KEYS
-
     def _set_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         self._reset_state()
         self.history_.set_arrays(arrays["tasks"], arrays["rewards"], arrays["nn_rewards"])
-        keys = self._fit_keys()
+        keys = self._FIT_KEYS
         fits = np.asarray(arrays["fits"], dtype=np.float64)
         if fits.ndim != 2 or fits.shape[1] != len(keys):
             raise ValueError(f"fit record has shape {fits.shape}, expected (n, {len(keys)})")

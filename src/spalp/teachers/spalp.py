@@ -132,10 +132,6 @@ class SPALP(ALPGMM):
         self.regularized_ = False
         self._window_mean = math.nan
 
-    @property
-    def is_regularized(self) -> bool:
-        return self.regularized_
-
     def _before_fit(self) -> None:
         shifted = self.window_rewards() - 1.0
         self._window_mean = float(shifted.mean())

@@ -1,0 +1,35 @@
+"""Helpers shared by several test modules (imported as ``from _helpers import ...``)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def assert_png(path: Path) -> None:
+    """``path`` is a non-trivial PNG file."""
+    assert path.is_file(), path
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC and len(data) > 5000, (path, len(data))
+
+
+def write_csv(path: Path, header: list[str], rows: list[list[object]]) -> None:
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def rl_cli(*argv: str) -> int:
+    """Run ``spalp train`` / ``spalp evaluate`` through their own parsers; the exit code."""
+    from spalp.rl.cli import add_evaluate_parser, add_train_parser
+
+    parser = argparse.ArgumentParser(prog="spalp")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_train_parser(sub)
+    add_evaluate_parser(sub)
+    args = parser.parse_args(list(argv))
+    return args.func(args)
