@@ -2,8 +2,11 @@
 
 Prints (no asserts), per teacher (random, alp-gmm, spalp):
 
-- microseconds per ``sample()`` + ``update()`` (median over episodes, the episodes whose update
-  ran a mixture fit excluded), on a 2-D task space;
+- microseconds per ``sample()`` + ``update()`` on a 2-D task space: the median over the episodes
+  whose update ran no mixture fit, and the amortised cost (the whole run minus the time spent in
+  the mixture fits themselves, per episode), which also counts the nearest-neighbour lookups the
+  history defers to the fit episodes; the amortised cost of a 100 000-episode ALP-GMM run;
+- microseconds per episode of one deferred neighbour lookup of 250 episodes on large histories;
 - milliseconds per fit of the 9 candidate mixtures (k = 2..10) on 250 rows in d = 2 and 3 task
   dimensions (so 3 and 4 columns with the ALP), median over repeats, for both GMM backends (both
   run with BLAS/OpenMP threads limited to 1 by ``fit_best_mixture``);
@@ -61,33 +64,55 @@ def reward_of(task: np.ndarray, episode: int, noise: float) -> float:
     return min(1.0, max(0.0, progress * bump + noise))
 
 
-def time_episodes(name: str, n: int, dim: int, seed: int) -> tuple[float, float, int, float]:
-    """(median us per episode outside fits, mean us outside fits, number of fits, ms per fit)."""
+def time_episodes(name: str, n: int, dim: int, seed: int) -> dict[str, float]:
+    """Timings of ``n`` sample/update episodes of one teacher.
+
+    Returns ``median_us`` (median episode whose update ran no fit), ``amortised_us`` (all the
+    time of the run except what ``fit_best_mixture`` itself took, per episode: this includes the
+    deferred nearest-neighbour lookups, tree rebuilds, SPALP's alpha and the sampler set-up, which
+    run inside the fit episodes), ``n_fits`` and ``fit_ms`` (median time in ``fit_best_mixture``).
+    """
+    import spalp.teachers.alp_gmm as alp_module
+
     teacher = build(name, dim, seed)
     noise = np.random.default_rng(seed + 1).normal(0.0, 0.02, n)
     durations = np.empty(n)
     fit_mask = np.zeros(n, dtype=bool)
-    n_fits = 0
+    fit_ns: list[int] = []
     clock = time.perf_counter_ns
-    for i in range(n):
+    original = alp_module.fit_best_mixture
+
+    def timed_fit(*args: object, **kwargs: object) -> object:
         t0 = clock()
-        task = teacher.sample()
-        teacher.update(task, reward_of(task, i, noise[i]))
-        durations[i] = clock() - t0
-        fits = len(getattr(teacher, "fits_", ()))
-        if fits != n_fits:
-            fit_mask[i] = True
-            n_fits = fits
+        out = original(*args, **kwargs)
+        fit_ns.append(clock() - t0)
+        return out
+
+    alp_module.fit_best_mixture = timed_fit
+    try:
+        for i in range(n):
+            t0 = clock()
+            task = teacher.sample()
+            t1 = clock()
+            reward = reward_of(task, i, noise[i])  # the student's part: not timed
+            t2 = clock()
+            teacher.update(task, reward)
+            durations[i] = clock() - t2 + t1 - t0
+            fit_mask[i] = len(fit_ns) != int(fit_mask.sum())
+    finally:
+        alp_module.fit_best_mixture = original
     outside = durations[~fit_mask] / 1e3
-    in_fit = durations[fit_mask] / 1e6
-    fit_ms = float(np.median(in_fit)) if in_fit.size else float("nan")
-    return float(np.median(outside)), float(np.mean(outside)), n_fits, fit_ms
+    return {
+        "median_us": float(np.median(outside)),
+        "amortised_us": float((durations.sum() - sum(fit_ns)) / n / 1e3),
+        "n_fits": len(fit_ns),
+        "fit_ms": float(np.median(fit_ns)) / 1e6 if fit_ns else float("nan"),
+    }
 
 
-def time_nearest(sizes: tuple[int, ...], dim: int, seed: int) -> list[tuple[int, float]]:
-    """(n, best-of-7 us per nearest-neighbour query) for histories of ``n`` earlier episodes."""
-    import timeit
-
+def time_lookups(sizes: tuple[int, ...], dim: int, seed: int, batch: int = 250) -> list[float]:
+    """Microseconds per episode of one deferred lookup of ``batch`` new episodes on top of a
+    history of ``n`` resolved ones (median of 7), the search structure already built."""
     from spalp.teachers._history import EpisodeHistory
 
     rng = np.random.default_rng(seed)
@@ -96,12 +121,17 @@ def time_nearest(sizes: tuple[int, ...], dim: int, seed: int) -> list[tuple[int,
         history = EpisodeHistory(dim)
         for task in rng.random((n, dim)):
             history.add(task, 0.0)
-        query = rng.random(dim)
-        history._nearest(query, 0)  # builds the k-d tree once
-        reps = 200
-        timer = timeit.Timer(lambda q=query, h=history: h._nearest(q, 0))
-        best = min(timer.repeat(number=reps, repeat=7))
-        out.append((n, best / reps * 1e6))
+        history.resolve()
+        new = rng.random((batch, dim))
+        times = []
+        for _ in range(7):
+            for task in new:
+                history.add(task, 0.0)
+            t0 = time.perf_counter_ns()
+            history.resolve()
+            times.append(time.perf_counter_ns() - t0)
+            history.n = history._resolved = n  # drop the batch again
+        out.append(float(np.median(times)) / batch / 1e3)
     return out
 
 
@@ -154,6 +184,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--memory-episodes", type=int, default=100000, help="0 skips the memory runs"
     )
+    parser.add_argument(
+        "--long-episodes", type=int, default=100000, help="ALP-GMM amortised run; 0 skips it"
+    )
     parser.add_argument("--fit-repeats", type=int, default=15, help="fits timed per case")
     parser.add_argument("--dim", type=int, default=2, help="task dimensions of the episode runs")
     parser.add_argument("--seed", type=int, default=0)
@@ -168,16 +201,28 @@ def main(argv: list[str] | None = None) -> None:
         f"\nPer episode (sample + update), d = {args.dim}, {args.episodes} episodes, "
         "default hyperparameters (fit_rate 250, k = 2..10), numpy GMM backend"
     )
-    print(f"{'teacher':<10}{'median us':>11}{'mean us':>10}{'fits':>6}{'ms/fit in run':>15}")
+    print(
+        f"{'teacher':<10}{'median us':>11}{'amortised us':>14}{'fits':>6}{'ms/fit in run':>15}"
+    )
     for name in TEACHERS:
-        med, mean, n_fits, fit_ms = time_episodes(name, args.episodes, args.dim, args.seed)
-        fit_col = f"{fit_ms:15.1f}" if n_fits else f"{'-':>15}"
-        print(f"{name:<10}{med:11.1f}{mean:10.1f}{n_fits:6d}{fit_col}")
+        t = time_episodes(name, args.episodes, args.dim, args.seed)
+        fit_col = f"{t['fit_ms']:15.1f}" if t["n_fits"] else f"{'-':>15}"
+        print(f"{name:<10}{t['median_us']:11.1f}{t['amortised_us']:14.1f}{t['n_fits']:6d}{fit_col}")
+    print(
+        "  median: episodes whose update ran no fit; amortised: the whole run minus the time in\n"
+        "  fit_best_mixture, per episode (neighbour lookups are deferred to the fit episodes)"
+    )
+    if args.long_episodes > 0:
+        t = time_episodes("alp-gmm", args.long_episodes, args.dim, args.seed)
+        print(
+            f"alp-gmm over {args.long_episodes} episodes: amortised {t['amortised_us']:.1f} us, "
+            f"median {t['median_us']:.1f} us"
+        )
 
-    print("\nNearest-neighbour query inside update (k-d tree over the first multiple of 2048 rows")
-    print("plus brute force over the rest), best of 7, us:")
-    sizes = (100, 1000, 2047, 2100, 4000, 100000)
-    print("  " + "  ".join(f"n={n}: {us:.1f}" for n, us in time_nearest(sizes, args.dim, 0)))
+    sizes = (1024, 8192, 32768, 131072)  # multiples of the block: the batch adds no tree
+    print("\nDeferred neighbour lookup of 250 new episodes on a history of n, us per episode:")
+    lookups = time_lookups(sizes, args.dim, 0)
+    print("  " + "  ".join(f"n={n}: {us:.2f}" for n, us in zip(sizes, lookups, strict=True)))
 
     print(f"\nPer fit of the 9 candidates (k = 2..10) on 250 rows, median of {args.fit_repeats}")
     print(f"{'d':<4}{'backend':<10}{'ms/fit':>9}   chosen k")

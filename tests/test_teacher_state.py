@@ -104,7 +104,7 @@ def via_file_concrete_class(teacher: Teacher, tmp_path: Path) -> Teacher:
 
 
 # Save points with fit_rate 50: in the bootstrap, right before / after the first and second fits,
-# after several fits, and beyond 2048 episodes (the nearest-neighbour k-d tree is in use).
+# after several fits, and beyond 2048 episodes (several k-d trees of the neighbour forest in use).
 @pytest.mark.parametrize("kind", ["random", "alp-gmm", "spalp"])
 @pytest.mark.parametrize("k", [0, 20, 49, 50, 99, 100, 237])
 @pytest.mark.parametrize("resume", [via_state_dict, via_file], ids=["state_dict", "file"])

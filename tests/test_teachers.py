@@ -25,7 +25,7 @@ from spalp.teachers import (
     make,
 )
 from spalp.teachers._gmm import Mixture, criterion_value, fit_best_mixture, n_parameters
-from spalp.teachers._history import MIN_NEIGHBOURS
+from spalp.teachers._history import MIN_NEIGHBOURS, EpisodeHistory, exact_sq_dist
 
 RewardFn = Callable[[np.ndarray, int], float]
 
@@ -101,7 +101,7 @@ def test_alp_nearest_earlier_neighbour_by_hand() -> None:
     [(400, 2, None), (2600, 2, None), (2600, 3, None), (600, 2, 100), (300, 2, 3)],
 )
 def test_alp_matches_brute_force(n: int, dim: int, max_history: int | None) -> None:
-    # n > 2048 exercises the k-d tree over the first 2048 points plus brute force over the rest.
+    # n > 512 exercises the forest of k-d trees over blocks of 512 plus brute force over the rest.
     rng = np.random.default_rng(n + dim)
     tasks = rng.random((n, dim))
     rewards = rng.random(n)
@@ -110,6 +110,62 @@ def test_alp_matches_brute_force(n: int, dim: int, max_history: int | None) -> N
     expected = brute_force_nn_rewards(tasks, rewards, max_history)
     np.testing.assert_array_equal(t.history_.nn_rewards, expected)
     np.testing.assert_array_equal(t.window_alps(), np.abs(rewards - expected))
+
+
+def brute_force_nearest(tasks: np.ndarray, max_history: int | None = None) -> np.ndarray:
+    """Index of each episode's nearest earlier task by ``exact_sq_dist``, earliest on ties."""
+    out = np.full(len(tasks), -1)
+    for i in range(len(tasks)):
+        start = 0 if max_history is None else max(0, i - max_history)
+        if i - start >= MIN_NEIGHBOURS:
+            out[i] = start + int(np.argmin(exact_sq_dist(tasks[start:i], tasks[i])))
+    return out
+
+
+def tie_heavy_tasks(kind: str, n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
+    if kind == "uniform":
+        return rng.random((n, dim))
+    if kind == "clipped":  # like clipped Gaussian samples: many exact duplicates at the corners
+        return np.clip(rng.normal(0.5, 0.7, (n, dim)), 0.0, 1.0)
+    return np.round(rng.random((n, dim)) * 4.0) / 4.0  # a lattice: equidistant points everywhere
+
+
+@pytest.mark.parametrize("kind", ["uniform", "clipped", "lattice"])
+@pytest.mark.parametrize(("block", "max_history"), [(2, None), (8, None), (512, None), (8, 40)])
+@pytest.mark.parametrize("dim", [1, 3])
+def test_history_exact_nearest_with_ties(
+    kind: str, block: int, max_history: int | None, dim: int
+) -> None:
+    # Exact and earliest-on-ties whatever the forest looks like and whenever lookups run.
+    rng = np.random.default_rng(block + dim)
+    tasks = tie_heavy_tasks(kind, 1300, dim, rng)
+    rewards = rng.random(len(tasks))
+    history = EpisodeHistory(dim, block=block, max_history=max_history)
+    for task, reward in zip(tasks, rewards, strict=True):
+        history.add(task, reward)
+        if rng.random() < 0.02:
+            history.resolve()
+    expected = brute_force_nearest(tasks, max_history)
+    np.testing.assert_array_equal(history.nearest_indices(), expected)
+    has = expected >= 0
+    np.testing.assert_array_equal(
+        history.nn_rewards, np.where(has, rewards[np.maximum(expected, 0)], rewards)
+    )
+
+
+def test_history_lookups_are_deferred_and_order_free() -> None:
+    rng = np.random.default_rng(3)
+    tasks, rewards = rng.random((700, 2)), rng.random(700)
+    eager, lazy = EpisodeHistory(2, block=64), EpisodeHistory(2, block=64)
+    for task, reward in zip(tasks, rewards, strict=True):
+        eager.add(task, reward)
+        eager.resolve()
+        lazy.add(task, reward)
+    assert eager.n_pending == 0 and lazy.n_pending == 700
+    np.testing.assert_array_equal(lazy.nn_rewards, eager.nn_rewards)
+    assert lazy.n_pending == 0
+    with pytest.raises(ValueError, match="block must be at least 2"):
+        EpisodeHistory(2, block=1)
 
 
 def test_alp_neighbours_in_unit_cube_or_raw_units() -> None:
