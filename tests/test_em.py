@@ -88,6 +88,37 @@ def test_em_matches_sklearn_from_same_init(d: int, clustered: bool) -> None:
         np.testing.assert_allclose(fit.covariances, gm.covariances_, atol=1e-6)
 
 
+def sklearn_from_our_init(X: np.ndarray, seed: int) -> tuple[list[float], list[float]]:
+    """(our log-likelihoods, scikit-learn's) for every k in KS, scikit-learn's EM started from
+    the responsibilities of our k-means initialisation."""
+    d1 = X.shape[1]
+    rngs = _em._candidate_rngs(seed, KS)
+    labels = _em._kmeans_labels(X, [_em._kmeans_pp(X, k, r) for k, r in zip(KS, rngs, strict=True)])
+    ours = [f.log_likelihood for f in fit_gmm_candidates(X, KS, seed=seed)]
+    theirs = []
+    for c, k in enumerate(KS):
+        resp = np.eye(k)[labels[:, c]]
+        nk = resp.sum(axis=0) + EPS10
+        means = resp.T @ X / nk[:, None]
+        cov = np.stack([(resp[:, j, None] * (X - means[j])).T @ (X - means[j]) / nk[j]
+                        for j in range(k)]) + 1e-6 * np.eye(d1)
+        gm = sklearn_gmm(X, k, 0, weights_init=nk / nk.sum(), means_init=means,
+                         precisions_init=np.linalg.inv(cov))
+        theirs.append(gm.score(X) * len(X))
+    return ours, theirs
+
+
+@pytest.mark.parametrize("i", range(8))
+def test_same_k_and_likelihood_within_1_percent_on_alp_like_data(i: int) -> None:
+    # The issue's check, on the same data and the same k-means initialisations: the model
+    # selection over k = 2..10 picks the same k, and every candidate's log-likelihood is within 1 %.
+    d = 2 + i % 2
+    X = alp_like(np.random.default_rng([30, i]), 250, d, clustered=i % 4 >= 2)
+    ours, theirs = sklearn_from_our_init(X, seed=i)
+    assert best_k(ours, d + 1) == best_k(theirs, d + 1)
+    np.testing.assert_allclose(ours, theirs, rtol=0.01)
+
+
 @pytest.mark.parametrize("k", [3, 8])
 def test_lloyd_matches_sklearn_kmeans_from_same_centres(k: int) -> None:
     X = alp_like(np.random.default_rng(3), 250, 2, clustered=False)
