@@ -54,6 +54,17 @@ def sklearn_gmm(X: np.ndarray, k: int, seed: int, **init) -> GaussianMixture:
         ).fit(X)
 
 
+def sklearn_from_labels(X: np.ndarray, k: int, labels: np.ndarray) -> GaussianMixture:
+    """scikit-learn's EM started where ours starts: the M step of hard k-means ``labels``."""
+    resp = np.eye(k)[labels]
+    nk = resp.sum(axis=0) + EPS10
+    means = resp.T @ X / nk[:, None]
+    cov = np.stack([(resp[:, j, None] * (X - means[j])).T @ (X - means[j]) / nk[j]
+                    for j in range(k)]) + 1e-6 * np.eye(X.shape[1])
+    return sklearn_gmm(X, k, 0, weights_init=nk / nk.sum(), means_init=means,
+                       precisions_init=np.linalg.inv(cov))
+
+
 def n_params(k: int, dim: int) -> int:
     return k * dim + k * dim * (dim + 1) // 2 + k - 1
 
@@ -73,13 +84,7 @@ def test_em_matches_sklearn_from_same_init(d: int, clustered: bool) -> None:
     labels = _em._kmeans_labels(X, init)
     ours = _em._fit(X, init, max_iter=100, tol=1e-3, reg_covar=1e-6)
     for c, (k, fit) in enumerate(zip(KS, ours, strict=True)):
-        resp = np.eye(k)[labels[:, c]]
-        nk = resp.sum(axis=0) + EPS10
-        means = resp.T @ X / nk[:, None]
-        cov = np.stack([(resp[:, j, None] * (X - means[j])).T @ (X - means[j]) / nk[j]
-                        for j in range(k)]) + 1e-6 * np.eye(d + 1)
-        gm = sklearn_gmm(X, k, 0, weights_init=nk / nk.sum(), means_init=means,
-                         precisions_init=np.linalg.inv(cov))
+        gm = sklearn_from_labels(X, k, labels[:, c])
         assert fit.n_iter == gm.n_iter_
         assert fit.converged == gm.converged_
         assert fit.log_likelihood == pytest.approx(gm.score(X) * len(X), rel=1e-7, abs=1e-7)
@@ -91,20 +96,10 @@ def test_em_matches_sklearn_from_same_init(d: int, clustered: bool) -> None:
 def sklearn_from_our_init(X: np.ndarray, seed: int) -> tuple[list[float], list[float]]:
     """(our log-likelihoods, scikit-learn's) for every k in KS, scikit-learn's EM started from
     the responsibilities of our k-means initialisation."""
-    d1 = X.shape[1]
     rngs = _em._candidate_rngs(seed, KS)
     labels = _em._kmeans_labels(X, [_em._kmeans_pp(X, k, r) for k, r in zip(KS, rngs, strict=True)])
     ours = [f.log_likelihood for f in fit_gmm_candidates(X, KS, seed=seed)]
-    theirs = []
-    for c, k in enumerate(KS):
-        resp = np.eye(k)[labels[:, c]]
-        nk = resp.sum(axis=0) + EPS10
-        means = resp.T @ X / nk[:, None]
-        cov = np.stack([(resp[:, j, None] * (X - means[j])).T @ (X - means[j]) / nk[j]
-                        for j in range(k)]) + 1e-6 * np.eye(d1)
-        gm = sklearn_gmm(X, k, 0, weights_init=nk / nk.sum(), means_init=means,
-                         precisions_init=np.linalg.inv(cov))
-        theirs.append(gm.score(X) * len(X))
+    theirs = [sklearn_from_labels(X, k, labels[:, c]).score(X) * len(X) for c, k in enumerate(KS)]
     return ours, theirs
 
 
