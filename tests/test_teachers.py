@@ -25,7 +25,7 @@ from spalp.teachers import (
     make,
 )
 from spalp.teachers._gmm import Mixture, criterion_value, fit_best_mixture, n_parameters
-from spalp.teachers._history import MIN_NEIGHBOURS, EpisodeHistory, exact_sq_dist
+from spalp.teachers._history import MIN_NEIGHBOURS, TIE_RULES, EpisodeHistory, exact_sq_dist
 
 RewardFn = Callable[[np.ndarray, int], float]
 
@@ -112,13 +112,17 @@ def test_alp_matches_brute_force(n: int, dim: int, max_history: int | None) -> N
     np.testing.assert_array_equal(t.window_alps(), np.abs(rewards - expected))
 
 
-def brute_force_nearest(tasks: np.ndarray, max_history: int | None = None) -> np.ndarray:
-    """Index of each episode's nearest earlier task by ``exact_sq_dist``, earliest on ties."""
+def brute_force_nearest(
+    tasks: np.ndarray, max_history: int | None = None, ties: str = "latest"
+) -> np.ndarray:
+    """Index of each episode's nearest earlier task by ``exact_sq_dist``, ties by ``ties``."""
     out = np.full(len(tasks), -1)
     for i in range(len(tasks)):
         start = 0 if max_history is None else max(0, i - max_history)
         if i - start >= MIN_NEIGHBOURS:
-            out[i] = start + int(np.argmin(exact_sq_dist(tasks[start:i], tasks[i])))
+            d2 = exact_sq_dist(tasks[start:i], tasks[i])
+            tied = np.flatnonzero(d2 == d2.min())
+            out[i] = start + int(tied[-1] if ties == "latest" else tied[0])
     return out
 
 
@@ -133,20 +137,24 @@ def tie_heavy_tasks(kind: str, n: int, dim: int, rng: np.random.Generator) -> np
 @pytest.mark.parametrize("kind", ["uniform", "clipped", "lattice"])
 @pytest.mark.parametrize(("block", "max_history"), [(2, None), (8, None), (512, None), (8, 40)])
 @pytest.mark.parametrize("dim", [1, 3])
+@pytest.mark.parametrize("ties", ["latest", "earliest"])
 def test_history_exact_nearest_with_ties(
-    kind: str, block: int, max_history: int | None, dim: int
+    kind: str, block: int, max_history: int | None, dim: int, ties: str
 ) -> None:
-    # Exact and earliest-on-ties whatever the forest looks like and whenever lookups run.
+    # Exact, ties by the rule, whatever the forest looks like and whenever lookups run.
     rng = np.random.default_rng(block + dim)
     tasks = tie_heavy_tasks(kind, 1300, dim, rng)
     rewards = rng.random(len(tasks))
-    history = EpisodeHistory(dim, block=block, max_history=max_history)
+    history = EpisodeHistory(dim, block=block, max_history=max_history, ties=ties)
     for task, reward in zip(tasks, rewards, strict=True):
         history.add(task, reward)
         if rng.random() < 0.02:
             history.resolve()
-    expected = brute_force_nearest(tasks, max_history)
+    expected = brute_force_nearest(tasks, max_history, ties)
     np.testing.assert_array_equal(history.nearest_indices(), expected)
+    if kind != "uniform":
+        other = brute_force_nearest(tasks, max_history, TIE_RULES[ties == TIE_RULES[0]])
+        assert not np.array_equal(expected, other)  # the data do exercise the tie rule
     has = expected >= 0
     np.testing.assert_array_equal(
         history.nn_rewards, np.where(has, rewards[np.maximum(expected, 0)], rewards)
@@ -166,6 +174,20 @@ def test_history_lookups_are_deferred_and_order_free() -> None:
     assert lazy.n_pending == 0
     with pytest.raises(ValueError, match="block must be at least 2"):
         EpisodeHistory(2, block=1)
+    with pytest.raises(ValueError, match="unknown ties rule 'first'; allowed: latest, earliest"):
+        EpisodeHistory(2, ties="first")
+    with pytest.raises(ValueError, match="unknown nn_ties 'first'"):
+        ALPGMM(TaskSpace.unit(2), nn_ties="first")
+
+
+def test_nn_ties_latest_by_default_on_duplicates() -> None:
+    # Three visits of one corner: the third compares with the second (latest), not the first.
+    tasks = np.vstack([np.random.default_rng(0).random((6, 2)) * 0.5, [[1.0, 1.0]] * 3])
+    rewards = np.array([0.0] * 6 + [0.1, 0.6, 0.7])
+    for ties, alp in (("latest", 0.1), ("earliest", 0.6)):
+        t = ALPGMM(TaskSpace.unit(2), fit_rate=NO_FIT, nn_ties=ties, seed=0)
+        feed(t, tasks, rewards)
+        assert t.window_alps()[-1] == pytest.approx(alp)
 
 
 def test_alp_neighbours_in_unit_cube_or_raw_units() -> None:

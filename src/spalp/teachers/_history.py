@@ -15,6 +15,9 @@ __all__ = ["EpisodeHistory"]
 # Episodes with at most this many earlier episodes get ALP 0 (as the original ALP-GMM does).
 MIN_NEIGHBOURS = 6
 
+#: Which of several equidistant earlier episodes is the neighbour.
+TIE_RULES = ("latest", "earliest")
+
 # Two candidates whose squared distances (as a k-d tree reports them) differ by less than this
 # relative margin are re-ranked with exact distances: a tree's rounding is ~1e-16 relative.
 _TIE_RTOL = 1e-9
@@ -52,7 +55,9 @@ class EpisodeHistory:
     """Growable arrays of (task, reward, reward of the task's nearest earlier neighbour).
 
     The nearest neighbour of episode ``i`` is, exactly, the earlier episode ``j < i`` (or one of
-    the last ``max_history``) with the smallest :func:`exact_sq_dist` to it, the earliest on ties;
+    the last ``max_history``) with the smallest :func:`exact_sq_dist` to it; among equidistant
+    ones (duplicates are common: clipped samples pile up on the faces and corners of the box) the
+    latest by default, the earliest with ``ties="earliest"``;
     with at most :data:`MIN_NEIGHBOURS` - 1 earlier episodes the episode is its own neighbour (ALP
     0). This is a function of the tasks alone, so the search structure is free: a forest of
     scipy ``cKDTree`` over blocks of ``block`` points (binary-counter merging, so at most
@@ -61,10 +66,20 @@ class EpisodeHistory:
     re-checked with exact distances. With ``max_history`` the search is brute force over the window.
     """
 
-    def __init__(self, dim: int, *, max_history: int | None = None, block: int = 512):
+    def __init__(
+        self,
+        dim: int,
+        *,
+        max_history: int | None = None,
+        ties: str = "latest",
+        block: int = 512,
+    ):
         if block < 2:
             raise ValueError(f"block must be at least 2, got {block!r}")
+        if ties not in TIE_RULES:
+            raise ValueError(f"unknown ties rule {ties!r}; allowed: {', '.join(TIE_RULES)}")
         self.dim = dim
+        self.ties = ties
         self.max_history = max_history
         self.block = block
         self.n = 0
@@ -227,7 +242,7 @@ class EpisodeHistory:
 
     def _nearest_exact(self, i: int, base: int, best_d2: float, tail_d2: np.ndarray) -> int:
         """Episode ``i``'s neighbour among all candidates within round-off of ``best_d2``, ranked
-        by exact distance, then by index."""
+        by exact distance, then by the tie rule."""
         radius2 = best_d2 * (1.0 + 4 * _TIE_RTOL) + 4 * _TIE_ATOL
         x = self._tasks[i]
         cands = [base + np.flatnonzero(tail_d2 <= radius2)]
@@ -236,7 +251,8 @@ class EpisodeHistory:
             cands.append(lo + np.asarray(hits, dtype=np.int64))
         idx = np.concatenate(cands)
         d2 = exact_sq_dist(self._tasks[idx], x)
-        return int(idx[d2 == d2.min()].min())
+        tied = idx[d2 == d2.min()]
+        return int(tied.max() if self.ties == "latest" else tied.min())
 
     def _nearest_window(self, a: int, b: int) -> np.ndarray:
         """Neighbours of episodes ``[a, b)`` among each one's last ``max_history`` predecessors."""
@@ -251,7 +267,10 @@ class EpisodeHistory:
         cols = np.arange(lo, b)[None, :]
         d2[(cols >= rows[:, None]) | (cols < rows[:, None] - w)] = np.inf
         # argmin returns the first minimum: the earliest of equidistant episodes.
-        out[ok] = lo + np.argmin(d2[ok], axis=1)
+        if self.ties == "earliest":
+            out[ok] = lo + np.argmin(d2[ok], axis=1)
+        else:
+            out[ok] = b - 1 - np.argmin(d2[ok][:, ::-1], axis=1)
         return out
 
     # ------------------------------------------------------------------ state

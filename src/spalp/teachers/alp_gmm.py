@@ -18,7 +18,7 @@ import numpy as np
 
 from spalp.tasks import TaskSpace
 from spalp.teachers._gmm import BACKENDS, COVARIANCE_TYPES, CRITERIA, Mixture, fit_best_mixture
-from spalp.teachers._history import EpisodeHistory
+from spalp.teachers._history import TIE_RULES, EpisodeHistory
 from spalp.teachers.base import Teacher
 from spalp.teachers.registry import register
 
@@ -51,6 +51,8 @@ class ALPGMM(Teacher):
     gmm_backend: ``"numpy"`` (batched EM, default) or ``"sklearn"``.
     max_history: keep only the last ``max_history`` episodes for nearest-neighbour lookups
         (``None``: unbounded, as the original).
+    nn_ties: which of several equidistant earlier episodes is the neighbour: ``"latest"``
+        (default: the freshest comparison) or ``"earliest"``; the original left it to its k-d tree.
     normalize_tasks: work in the unit cube (default) rather than in raw task units; raw units weight
         dimensions by their ranges, as the original code did.
     reward_range: ``(low, high)`` mapped linearly onto [0, 1] with clipping before computing ALP;
@@ -73,6 +75,7 @@ class ALPGMM(Teacher):
         "reg_covar",
         "gmm_backend",
         "max_history",
+        "nn_ties",
         "normalize_tasks",
         "reward_range",
         "out_of_range",
@@ -94,6 +97,7 @@ class ALPGMM(Teacher):
         reg_covar: float = 1e-6,
         gmm_backend: str = "numpy",
         max_history: int | None = None,
+        nn_ties: str = "latest",
         normalize_tasks: bool = True,
         reward_range: tuple[float, float] | None = None,
         out_of_range: str = "clip",
@@ -119,6 +123,7 @@ class ALPGMM(Teacher):
             ("covariance_type", covariance_type, COVARIANCE_TYPES),
             ("gmm_backend", gmm_backend, BACKENDS),
             ("out_of_range", out_of_range, _OUT_OF_RANGE),
+            ("nn_ties", nn_ties, TIE_RULES),
         ):
             if value not in allowed:
                 raise ValueError(f"unknown {name} {value!r}; allowed: {', '.join(allowed)}")
@@ -131,6 +136,7 @@ class ALPGMM(Teacher):
         self.covariance_type = covariance_type
         self.gmm_backend = gmm_backend
         self.out_of_range = out_of_range
+        self.nn_ties = nn_ties
         self.n_init = _positive_int("n_init", n_init)
         self.max_iter = _positive_int("max_iter", max_iter)
         if not float(tol) > 0 or not float(reg_covar) >= 0:
@@ -160,7 +166,7 @@ class ALPGMM(Teacher):
     # ------------------------------------------------------------------ state
     def _reset_state(self) -> None:
         d = self.task_space.dim
-        self.history_ = EpisodeHistory(d, max_history=self.max_history)
+        self.history_ = EpisodeHistory(d, max_history=self.max_history, ties=self.nn_ties)
         self.gmm_: Mixture | None = None
         self.fits_: list[dict[str, float]] = []
         self.n_random_samples_ = 0
