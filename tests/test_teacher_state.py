@@ -264,12 +264,17 @@ def test_wrong_version(tmp_path: Path) -> None:
         meta["format_version"] = STATE_FORMAT_VERSION + 1
 
     path = rewrite(saved(tmp_path), bump)
-    with pytest.raises(TeacherStateError, match="format version 2 is not supported"):
+    with pytest.raises(
+        TeacherStateError, match=f"format version {STATE_FORMAT_VERSION + 1} is not supported"
+    ):
         Teacher.load(path)
     t = build("alp-gmm")
     state = t.state_dict()
     state["meta"]["format_version"] = 0
     with pytest.raises(TeacherStateError, match="version 0 is not supported"):
+        t.load_state_dict(state)
+    state["meta"]["format_version"] = 1  # neighbours of version 1 followed another tie order
+    with pytest.raises(TeacherStateError, match="version 1 is not supported"):
         t.load_state_dict(state)
 
 

@@ -28,7 +28,8 @@ from spalp.tasks import TaskSpace
 __all__ = ["STATE_FORMAT_VERSION", "Teacher", "TeacherStateError", "check_reward"]
 
 #: Version of the state layout written by :meth:`Teacher.state_dict`; bumped on any change.
-STATE_FORMAT_VERSION = 1
+#: 2: neighbours follow the `nn_ties` rule (version 1 histories used another tie order).
+STATE_FORMAT_VERSION = 2
 _META_KEY = "__meta__"
 
 
