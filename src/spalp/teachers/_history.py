@@ -136,43 +136,37 @@ class EpisodeHistory:
         """Find the neighbours of every pending episode."""
         while self._resolved < self.n:
             a = self._resolved
-            if self.max_history is None:
-                # One block at a time, so the forest only ever holds episodes earlier than a.
-                base = (a // self.block) * self.block
-                b = min(self.n, base + self.block)
-                self._sync_forest(base)
-                nearest = self._nearest_forest(a, b, base)
-            else:
-                # Bound the (rows x window) distance matrix to about 1M entries.
-                rows = max(1, min(256, (1 << 20) // (self.max_history + 256)))
-                b = min(self.n, a + rows)
-                nearest = self._nearest_window(a, b)
-            own = np.arange(a, b)
+            b, nearest = self._lookup(a)
             has = nearest >= 0
             self._nn_rewards[a:b] = np.where(
-                has, self._rewards[np.where(has, nearest, own)], self._rewards[a:b]
+                has, self._rewards[np.where(has, nearest, np.arange(a, b))], self._rewards[a:b]
             )
             self._resolved = b
 
     def nearest_indices(self) -> np.ndarray:
         """(n,) index of each episode's nearest earlier neighbour, -1 where it has none.
 
-        Recomputed from scratch (for tests and diagnostics; the teacher only keeps rewards).
+        Recomputed from scratch (for tests and diagnostics; the history only keeps rewards).
         """
         out = np.full(self.n, -1, dtype=np.int64)
         a = 0
         while a < self.n:
-            if self.max_history is None:
-                base = (a // self.block) * self.block
-                b = min(self.n, base + self.block)
-                self._sync_forest(base)
-                out[a:b] = self._nearest_forest(a, b, base)
-            else:
-                rows = max(1, min(256, (1 << 20) // (self.max_history + 256)))
-                b = min(self.n, a + rows)
-                out[a:b] = self._nearest_window(a, b)
+            b, out[a:b] = self._lookup(a)
             a = b
         return out
+
+    def _lookup(self, a: int) -> tuple[int, np.ndarray]:
+        """``(b, nearest)``: neighbours (-1: none) of the next segment ``[a, b)`` of episodes."""
+        if self.max_history is None:
+            # One block at a time, so the forest only ever holds episodes earlier than a.
+            base = (a // self.block) * self.block
+            b = min(self.n, base + self.block)
+            self._sync_forest(base)
+            return b, self._nearest_forest(a, b, base)
+        # Bound the (rows x window) distance matrix to about 1M entries.
+        rows = max(1, min(256, (1 << 20) // (self.max_history + 256)))
+        b = min(self.n, a + rows)
+        return b, self._nearest_window(a, b)
 
     def _sync_forest(self, hi: int) -> None:
         """Make the forest cover exactly ``[0, hi)`` (``hi`` a multiple of ``block``).
