@@ -204,10 +204,10 @@ class EpisodeHistory:
         queries = self._tasks[first:b]
         nq = b - first
         cand_d2, cand_idx = [], []
-        for lo, hi, tree in self._forest:
+        for lo, _, tree in self._forest:  # every tree holds >= block >= 2 points: k=2 is defined
             dist, idx = tree.query(queries, k=2)
             cand_d2.append(dist * dist)
-            cand_idx.append(np.minimum(idx, hi - lo - 1) + lo)
+            cand_idx.append(idx + lo)
         # Brute force over [base, i) for query i: a (queries x points) matrix, later points masked.
         d2 = pairwise_sq_dist(queries, self._tasks[base:b])
         # Query first + r may only see the columns before first - base + r.
@@ -218,16 +218,13 @@ class EpisodeHistory:
         d2[rows, near] = np.inf
         cand_d2 += [near_d2[:, None], d2.min(axis=1)[:, None]]
         d2[rows, near] = near_d2
-        cand_idx += [(near + base)[:, None], np.zeros((nq, 1), dtype=np.int64)]
+        # The runner-up's index is never needed: a row whose runner-up is that close is re-ranked.
+        cand_idx += [(near + base)[:, None], np.full((nq, 1), -1, dtype=np.int64)]
         all_d2 = np.concatenate(cand_d2, axis=1)
         all_idx = np.concatenate(cand_idx, axis=1)
         order = np.argsort(all_d2, axis=1, kind="stable")[:, :2]
         best_d2 = np.take_along_axis(all_d2, order[:, :1], axis=1)[:, 0]
-        second = (
-            np.take_along_axis(all_d2, order[:, 1:2], axis=1)[:, 0]
-            if all_d2.shape[1] > 1
-            else np.full(nq, np.inf)
-        )
+        second = np.take_along_axis(all_d2, order[:, 1:2], axis=1)[:, 0]
         out[first - a :] = np.take_along_axis(all_idx, order[:, :1], axis=1)[:, 0]
         unclear = np.flatnonzero(second <= best_d2 * (1.0 + _TIE_RTOL) + _TIE_ATOL)
         for r in unclear:
