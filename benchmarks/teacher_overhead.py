@@ -79,6 +79,7 @@ def time_episodes(name: str, n: int, dim: int, seed: int) -> dict[str, float]:
     durations = np.empty(n)
     fit_mask = np.zeros(n, dtype=bool)
     fit_ns: list[int] = []
+    n_fits = 0
     clock = time.perf_counter_ns
     original = alp_module.fit_best_mixture
 
@@ -98,7 +99,8 @@ def time_episodes(name: str, n: int, dim: int, seed: int) -> dict[str, float]:
             t2 = clock()
             teacher.update(task, reward)
             durations[i] = clock() - t2 + t1 - t0
-            fit_mask[i] = len(fit_ns) != int(fit_mask.sum())
+            fit_mask[i] = len(fit_ns) > n_fits
+            n_fits = len(fit_ns)
     finally:
         alp_module.fit_best_mixture = original
     outside = durations[~fit_mask] / 1e3
