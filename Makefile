@@ -1,29 +1,43 @@
-# Every target creates (or reuses) its own virtual environment in .venv.
+# Every target creates (or reuses) its own virtual environment.
+#
+# `make demo` and `make test` install exactly the versions of the committed locks in requirements/
+# (every package, pip and setuptools included); pyproject.toml keeps ranges for users. `make lock`
+# regenerates the locks from those ranges; `make test-latest` runs the suite on the newest
+# versions the ranges allow, to find upstream breakage on purpose (CI does not call it).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 # A CPU build of this torch lies on the project machines' disk; other versions pull GBs of CUDA.
 TORCH := torch==2.13.0
+DEMO_EXTRAS := plot,progress,results,dev
+TEST_EXTRAS := all,ray,dev
+LOCK_DEMO := requirements/demo.txt
+LOCK_TEST := requirements/test.txt
+# The build backend comes from the lock too: no isolated build environment with other versions.
+INSTALL = pip install -q --no-build-isolation
+LOCK_VENV := .venv-lock
+LATEST_VENV := .venv-latest
 
-.PHONY: venv venv-all demo test lint bench clean
+.PHONY: venv venv-all demo test lint bench lock test-latest clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -c $(LOCK_DEMO) pip setuptools
 
 venv: $(BIN)/python
-	$(BIN)/pip install -q -e ".[plot,progress,results,dev]"
+	$(BIN)/$(INSTALL) -c $(LOCK_DEMO) -e ".[$(DEMO_EXTRAS)]"
 
 venv-all: $(BIN)/python
-	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[all,ray,dev]"
+	$(BIN)/$(INSTALL) -c $(LOCK_TEST) "$(TORCH)"
+	$(BIN)/$(INSTALL) -c $(LOCK_TEST) -e ".[$(TEST_EXTRAS)]"
 
 demo: venv
 	$(BIN)/spalp reproduce table1 --quick --out runs/table1-quick
 
+# SPALP_LOCK makes tests/test_lock.py check that the installed versions are the lock's.
 test: venv-all
 	$(BIN)/ruff check .
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+	SPALP_LOCK=$(LOCK_TEST) MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
 lint: venv
 	$(BIN)/ruff check .
@@ -31,5 +45,31 @@ lint: venv
 bench: venv
 	$(BIN)/python benchmarks/teacher_overhead.py
 
+# Resolve the pyproject ranges afresh (torch held at $(TORCH)), then pin the demo set inside it.
+lock:
+	rm -rf $(LOCK_VENV)
+	$(PY) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/pip install -q --upgrade pip "setuptools>=77"
+	$(LOCK_VENV)/bin/$(INSTALL) "$(TORCH)"
+	$(LOCK_VENV)/bin/$(INSTALL) -e ".[$(TEST_EXTRAS)]"
+	$(PY) scripts/write_lock.py $(LOCK_VENV)/bin/python $(LOCK_TEST) --extras $(TEST_EXTRAS)
+	rm -rf $(LOCK_VENV)
+	$(PY) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/pip install -q -c $(LOCK_TEST) pip setuptools
+	$(LOCK_VENV)/bin/$(INSTALL) -c $(LOCK_TEST) -e ".[$(DEMO_EXTRAS)]"
+	$(PY) scripts/write_lock.py $(LOCK_VENV)/bin/python $(LOCK_DEMO) --extras $(DEMO_EXTRAS)
+	rm -rf $(LOCK_VENV)
+
+test-latest:
+	rm -rf $(LATEST_VENV)
+	$(PY) -m venv $(LATEST_VENV)
+	$(LATEST_VENV)/bin/pip install -q --upgrade pip "setuptools>=77"
+	echo "$(TORCH)" > $(LATEST_VENV)/torch.txt  # torch stays: newer ones are GBs of CUDA here
+	$(LATEST_VENV)/bin/$(INSTALL) -c $(LATEST_VENV)/torch.txt --upgrade --upgrade-strategy eager \
+		-e ".[$(TEST_EXTRAS)]"
+	$(LATEST_VENV)/bin/pip list --format=freeze
+	$(LATEST_VENV)/bin/ruff check .
+	MPLBACKEND=Agg $(LATEST_VENV)/bin/python -m pytest -q
+
 clean:
-	rm -rf $(VENV) build dist src/*.egg-info
+	rm -rf $(VENV) $(LOCK_VENV) $(LATEST_VENV) build dist src/*.egg-info

@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-ray = pytest.importorskip("ray", reason="the Ray backend needs the ray extra (spalp[ray])")
+ray = pytest.importorskip("ray", reason="the Ray backend needs the ray extra (spalp-rl[ray])")
 
 from spalp.cli import main  # noqa: E402
 from spalp.experiments import toy  # noqa: E402, F401
@@ -26,11 +26,12 @@ SWEEP = {
 
 @pytest.fixture(scope="module")
 def local_ray(tmp_path_factory):
-    """A local Ray instance with 2 CPUs whose files all stay in the test's tmp folder."""
+    """A local Ray instance with 2 CPUs whose files all stay in the test's tmp folder.
+
+    ``tests/conftest.py`` has set this process's ``RAY_*`` variables before ``ray`` was imported.
+    """
+    assert os.environ.get("RAY_AUTH_MODE") == "disabled"
     tmp = tmp_path_factory.mktemp("ray")
-    env = {"RAY_AUTH_MODE": "disabled", "RAY_USAGE_STATS_ENABLED": "0", "OMP_NUM_THREADS": "1"}
-    old = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
     ray.init(
         num_cpus=2, _temp_dir=str(tmp), include_dashboard=False, log_to_driver=False,
         configure_logging=False,
@@ -39,11 +40,6 @@ def local_ray(tmp_path_factory):
         yield tmp
     finally:
         ray.shutdown()
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def _files(out):
@@ -149,3 +145,46 @@ def test_sigkilled_ray_sweep_restarts_to_the_uninterrupted_results(
     result = run_sweep(sweep_config(sweep).specs, out, backend="ray", progress=False)
     assert result.ok and result.skipped == done and len(result.summaries) == 9
     _assert_same(out, ref)
+
+
+def _user_environment(home, tmp, extra):
+    """The caller's environment less every ``RAY_*`` variable, plus ``extra``.
+
+    ``HOME`` and ``TMPDIR`` point into the test's folder, so whatever Ray writes for the user
+    (a token in ``~/.ray``, its session files) stays there.
+    """
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    return {**env, "HOME": str(home), "TMPDIR": str(tmp), **extra}
+
+
+@pytest.mark.parametrize(
+    "case", ["no RAY_* variables", "stale ~/.ray/auth_token", "RAY_* variables set"]
+)
+def test_sweep_command_line_with_ray_in_a_users_environment(
+    case, local_reference, tmp_path_factory
+):
+    """``spalp sweep --backend ray`` as a user runs it: a subprocess starting its own Ray."""
+    import subprocess
+    import sys
+
+    base = tmp_path_factory.mktemp("user")  # short: Ray's socket paths must stay < 108 bytes
+    home, tmp = base / "home", base / "t"
+    home.mkdir()
+    tmp.mkdir()
+    extra = {}
+    if case == "stale ~/.ray/auth_token":
+        (home / ".ray").mkdir()
+        (home / ".ray" / "auth_token").write_text("0" * 32 + "\n")  # of a cluster long gone
+    elif case == "RAY_* variables set":
+        extra = {"RAY_AUTH_MODE": "disabled", "RAY_USAGE_STATS_ENABLED": "0"}
+    cfg = base / "sweep.json"
+    cfg.write_text(json.dumps({**SWEEP, "resources": {"cpus": 1}}))
+    out = base / "sweep"
+    cmd = [sys.executable, "-m", "spalp.cli", "sweep", str(cfg), "--backend", "ray",
+           "--jobs", "2", "--out", str(out), "--quiet"]  # fmt: skip
+    proc = subprocess.run(
+        cmd, env=_user_environment(home, tmp, extra), capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "6/6 runs finished" in proc.stdout and "backend ray" in proc.stdout
+    _assert_same(out, local_reference)

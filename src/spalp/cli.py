@@ -114,7 +114,7 @@ def _cmd_results(args: argparse.Namespace) -> int:
     except ImportError:
         if args.csv or args.runs_csv or args.by:
             raise ValueError(
-                "--csv, --runs-csv and --by need pandas: pip install 'spalp[results]'"
+                "--csv, --runs-csv and --by need pandas: pip install 'spalp-rl[results]'"
             ) from None
         return _results_without_pandas(args)
     from spalp.experiments.results import (

@@ -238,7 +238,7 @@ def _pyplot() -> Any:
         import matplotlib
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError(
-            "plotting needs matplotlib: pip install 'spalp[plot]'"
+            "plotting needs matplotlib: pip install 'spalp-rl[plot]'"
         ) from exc
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

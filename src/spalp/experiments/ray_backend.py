@@ -1,7 +1,7 @@
 """The Ray backend of :func:`spalp.experiments.sweep.run_sweep`: each run is one Ray task.
 
-Needs the ``ray`` extra (``pip install 'spalp[ray]'``); Ray is imported only when a sweep uses this
-backend. Each task declares the run's resources (``num_cpus``, optional ``num_gpus``), so Ray
+Needs the ``ray`` extra (``pip install 'spalp-rl[ray]'``); Ray is imported only when a sweep uses
+this backend. Each task declares the run's resources (``num_cpus``, optional ``num_gpus``), so Ray
 places as many runs on a node as its CPUs / GPUs allow.
 
 How results reach the sweep directory (``transfer``):
@@ -134,7 +134,7 @@ def run_ray(
         import ray
     except ImportError as exc:
         raise ValueError(
-            f"the ray backend needs Ray: pip install 'spalp[ray]' ({exc})"
+            f"the ray backend needs Ray: pip install 'spalp-rl[ray]' ({exc})"
         ) from exc
     resources = {"cpus": 1.0, "gpus": 0.0, **(resources or {})}
     started = False

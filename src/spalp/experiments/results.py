@@ -40,7 +40,7 @@ def _pandas():
         import pandas as pd
     except ImportError as exc:
         raise ValueError(
-            f"results tables need pandas: pip install 'spalp[results]' ({exc})"
+            f"results tables need pandas: pip install 'spalp-rl[results]' ({exc})"
         ) from exc
     return pd
 

@@ -128,7 +128,7 @@ def run_rl(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str,
         from spalp.rl.train import RUN_FILE, train
     except ImportError as exc:  # spalp.rl or its extra is missing
         raise RuntimeError(
-            f"{spec.kind} runs need spalp.rl and the 'rl' extra (pip install 'spalp[rl]'): {exc}"
+            f"{spec.kind} runs need spalp.rl and the 'rl' extra (pip install 'spalp-rl[rl]'): {exc}"
         ) from exc
     kwargs = train_kwargs(spec, run_dir, progress=progress)
     # A run.json there means an earlier attempt started: continue from its newest checkpoint.
