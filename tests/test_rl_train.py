@@ -351,3 +351,36 @@ def test_bad_teacher_option_leaves_no_run(tmp_path, capsys):
     assert rl_cli(*argv) == 2
     assert "fit_rat" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_run_directory_in_use_is_refused_and_left_alone(tmp_path, tiny_config, capsys):
+    """A second training (fresh or --resume) of a locked run directory fails at once."""
+    from spalp._lock import directory_lock
+    from spalp.rl.train import RunLockedError, train
+
+    out = tmp_path / "r"
+    out.mkdir()
+    with directory_lock(out, "training run directory", "test", by="training"):  # a running one
+        for resume in (False, True):
+            if resume:
+                (out / "run.json").write_text("{}")
+            with pytest.raises(RunLockedError, match=f"another training \\(pid {os.getpid()}"):
+                train("stump-tracks", "alp-gmm", steps=10, eval_every=5, out=out, resume=resume,
+                      config=tiny_config, progress=False)  # fmt: skip
+        argv = ["train", "stump-tracks", "--teacher", "alp-gmm", "--steps", "10", "--eval-every",
+                "5", "--out", str(out), "--config", str(tiny_config), "--no-progress"]
+        assert rl_cli(*argv, "--resume") == 2
+        assert "in use by another training" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == [".lock", "run.json"]
+
+
+def test_resume_with_fewer_steps_than_the_checkpoint_is_refused(tmp_path, tiny_config, capsys):
+    pytest.importorskip("Box2D")
+    out = tmp_path / "run"
+    base = ["train", "stump-tracks", "--teacher", "alp-gmm", "--eval-every", "500", "--out",
+            str(out), "--config", str(tiny_config), "--no-progress"]  # fmt: skip
+    assert rl_cli(*base, "--steps", "1000") == 0
+    capsys.readouterr()
+    assert rl_cli(*base, "--steps", "600", "--resume") == 2
+    assert "below the newest checkpoint" in capsys.readouterr().err
+    assert rl_cli(*base, "--steps", "1000", "--resume") == 0  # already there: nothing to do

@@ -35,6 +35,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from spalp._lock import LOCK
 from spalp.experiments.io import atomic_write_bytes
 from spalp.experiments.runs import (
     RESUMABLE_KINDS,
@@ -51,12 +52,15 @@ TRANSFERS = ("return", "shared")
 
 
 def collect_files(run_dir: str | Path) -> dict[str, bytes]:
-    """Every file below ``run_dir``, ``{path relative to run_dir (posix): content}``."""
+    """Every file below ``run_dir``, ``{path relative to run_dir (posix): content}``.
+
+    Temporary files of atomic writes and lock files (they belong to the worker's process) stay.
+    """
     run_dir = Path(run_dir)
     return {
         p.relative_to(run_dir).as_posix(): p.read_bytes()
         for p in sorted(run_dir.rglob("*"))
-        if p.is_file() and not p.name.endswith(".tmp")
+        if p.is_file() and not p.name.endswith(".tmp") and p.name != LOCK
     }
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "is_complete",
     "is_failed",
     "register_run_kind",
+    "run_dir_under",
 ]
 
 SUMMARY = "summary.json"
@@ -128,10 +129,46 @@ class RunSpec:
         )
 
 
+#: Longest directory name made from a label (file systems allow 255 bytes).
+MAX_LABEL_DIR = 120
+
+
 def _safe(name: str) -> str:
-    """A directory name for a label: ``spalp(rb=-0.4)`` -> ``spalp-rb-0.4``."""
-    name = name.replace("(", "-").replace(")", "").replace("=", "")
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+    """A directory name for a label: ``spalp(rb=-0.4)`` -> ``spalp-rb-0.4``.
+
+    Anything but letters, digits, ``-``, ``_`` and ``.`` becomes ``_``; a name made of dots only
+    (``.``, ``..``) or empty would name no directory of its own and is refused, as is one too
+    long for a file system. Paths built from it are checked again after resolution by
+    :func:`run_dir_under`.
+    """
+    text = str(name)
+    safe = text.replace("(", "-").replace(")", "").replace("=", "")
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in safe)
+    if not safe.strip("."):
+        raise ValueError(f"label {text!r} cannot name a run directory: use letters or digits")
+    if len(safe) > MAX_LABEL_DIR:
+        raise ValueError(
+            f"label {text[:40]!r}... is {len(safe)} characters long; labels name run directories "
+            f"and may have at most {MAX_LABEL_DIR}"
+        )
+    return safe
+
+
+def run_dir_under(root: str | Path, spec: RunSpec) -> Path:
+    """``<root>/<spec.relpath>``, refusing any run directory that resolves outside ``root``.
+
+    The check is made on the resolved paths (``..``, symbolic links), whatever the labels are.
+    """
+    root = Path(root)
+    run_dir = root / spec.relpath
+    base = root.resolve()
+    resolved = run_dir.resolve()
+    if resolved == base or base not in resolved.parents:
+        raise ValueError(
+            f"run directory {run_dir} (labels {spec.labels}) resolves to {resolved}, outside "
+            f"{base}; refusing to write there"
+        )
+    return run_dir
 
 
 def _canonical(d: dict[str, Any]) -> Any:

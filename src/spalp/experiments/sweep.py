@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import socket
 import sys
 from collections import defaultdict
 from collections.abc import Iterable, Iterator, Sequence
@@ -22,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from spalp._lock import LOCK, DirectoryLockedError, directory_lock
 from spalp._progress import progress_bar
 from spalp.experiments.io import read_json, write_json
 from spalp.experiments.runs import (
@@ -32,6 +32,7 @@ from spalp.experiments.runs import (
     import_run_kinds,
     is_complete,
     is_failed,
+    run_dir_under,
 )
 
 __all__ = [
@@ -47,9 +48,6 @@ __all__ = [
     "teacher_label",
 ]
 
-#: The lock file of a sweep directory.
-LOCK = ".lock"
-
 
 def teacher_label(name: str, options: dict[str, Any]) -> str:
     """Short label of a teacher config, e.g. ``spalp(rb=-0.4)``."""
@@ -58,7 +56,7 @@ def teacher_label(name: str, options: dict[str, Any]) -> str:
     return name
 
 
-class SweepLockedError(ValueError):
+class SweepLockedError(DirectoryLockedError):
     """Another process holds the sweep directory's lock (``<out>/.lock``)."""
 
 
@@ -96,28 +94,9 @@ def sweep_lock(out: str | Path) -> Iterator[Path]:
     orphans of a killed one. Raises :class:`SweepLockedError` at once when another process holds
     it.
     """
-    import fcntl
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "unknown"
-            raise SweepLockedError(
-                f"sweep directory {out} is in use by another sweep ({holder}); wait for it to "
-                "finish, or use another --out directory (the lock goes away when that process "
-                "and its workers exit, even when they are killed)"
-            ) from None
-        # Who holds it, for the message above (informative only: the flock is the lock).
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
+    hint = "wait for it to finish, or use another --out directory"
+    with directory_lock(out, "sweep directory", hint, error=SweepLockedError, by="sweep") as path:
         yield path
-    finally:
-        os.close(fd)  # closing the last descriptor releases the flock
 
 
 def _die_with_parent() -> None:
@@ -226,19 +205,9 @@ def _run_locked(
     resources: dict[str, float],
     ray_options: dict[str, Any],
 ) -> SweepResult:
-    # sweep.json lists every run ever asked for in this directory (re-runs may extend a sweep).
-    sweep_file = out / "sweep.json"
-    listing = {str(p): s.to_dict() for s, p in zip(specs, paths, strict=True)}
-    if sweep_file.exists():
-        try:
-            old = read_json(sweep_file).get("runs", {})
-        except ValueError:
-            old = {}  # unreadable (not ours): rewritten from this sweep's runs
-        listing = {**old, **listing} if isinstance(old, dict) else listing
-    write_json(sweep_file, {"runs": listing})
-
-    todo = [(s, out / "runs" / p) for s, p in zip(specs, paths, strict=True)]
+    todo = [(s, run_dir_under(out / "runs", s)) for s in specs]
     _check_same_specs(todo)
+    _write_listing(out / "sweep.json", specs, paths)
     failures: list[tuple[RunSpec, str]] = []
     pending = []
     skipped = 0
@@ -274,6 +243,18 @@ def _run_locked(
         skipped=skipped,
         previously_failed=previously_failed,
     )
+
+
+def _write_listing(sweep_file: Path, specs: list[RunSpec], paths: list[Path]) -> None:
+    """``sweep.json`` lists every run ever asked for in the directory (reruns may extend it)."""
+    listing = {str(p): s.to_dict() for s, p in zip(specs, paths, strict=True)}
+    if sweep_file.exists():
+        try:
+            old = read_json(sweep_file).get("runs", {})
+        except (ValueError, AttributeError):
+            old = {}  # unreadable (not ours): rewritten from this sweep's runs
+        listing = {**old, **listing} if isinstance(old, dict) else listing
+    write_json(sweep_file, {"runs": listing})
 
 
 def _check_same_specs(todo: list[tuple[RunSpec, Path]]) -> None:

@@ -25,15 +25,22 @@ import os
 from pathlib import Path
 from typing import Any
 
+from spalp._lock import DirectoryLockedError, directory_lock
 from spalp.rl.config import load_config, resolve_config
 from spalp.rl.profiles import TrainingProfile, get_profile
 
-__all__ = ["evaluate", "init_hold_position", "train"]
+__all__ = ["RunLockedError", "evaluate", "init_hold_position", "train"]
 
 RUN_FILE = "run.json"
 EVAL_FILE = "evaluation.csv"
 REEVAL_FILE = "reevaluation.csv"
 CKPT_DIR = "checkpoints"
+
+
+class RunLockedError(DirectoryLockedError):
+    """Another process trains in the run directory (holds ``<run_dir>/.lock``)."""
+
+
 # Settings that must not change when a run is resumed.
 _FIXED_ON_RESUME = ("env", "teacher", "n_envs", "seed", "reward_bound", "config")
 
@@ -292,6 +299,66 @@ def train(
     start_method:
         Multiprocessing start method for ``vec_env="subproc"``.
     """
+    from spalp.rl.vec import VEC_ENV_KINDS
+    from spalp.teachers import get_class
+
+    steps = _positive_int("steps", steps)
+    eval_every = _positive_int("eval_every", eval_every)
+    n_envs = _positive_int("n_envs", n_envs)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if vec_env not in VEC_ENV_KINDS:
+        raise ValueError(f"vec_env must be one of {VEC_ENV_KINDS}, got {vec_env!r}")
+    profile = get_profile(env_id)
+    teacher_key = get_class(teacher_name).name  # canonical name; ValueError if unknown
+    run_dir = Path(out)
+    hint = "wait for it to finish, or train into another --out directory"
+    # Locked before anything is read or written: two trainings of one run directory would
+    # interleave their checkpoints, and the fresh-run check below would race.
+    if resume and not (run_dir / RUN_FILE).is_file():  # checked again under the lock
+        raise ValueError(f"cannot resume: {run_dir} holds no run ({RUN_FILE} missing)")
+    created = not run_dir.exists()
+    lock_args = ("training run directory", hint, RunLockedError, "training")
+    with directory_lock(run_dir, *lock_args) as lock:
+        try:
+            return _train_locked(
+                profile, teacher_key, steps=steps, eval_every=eval_every, n_envs=n_envs,
+                seed=seed, run_dir=run_dir, reward_bound=reward_bound, config=config,
+                resume=resume, vec_env=vec_env, progress=progress, start_method=start_method,
+            )  # fmt: skip
+        except BaseException:
+            if created:  # a run refused before it wrote anything leaves no directory behind
+                _remove_if_only(run_dir, lock)
+            raise
+
+
+def _remove_if_only(directory: Path, lock: Path) -> None:
+    """Remove ``directory`` if it holds nothing but its ``lock`` file (still held: no race)."""
+    if [p.name for p in directory.iterdir()] == [lock.name]:
+        lock.unlink()
+        try:
+            directory.rmdir()
+        except OSError:  # another process put something there meanwhile: leave it
+            pass
+
+
+def _train_locked(
+    profile: TrainingProfile,
+    teacher_key: str,
+    *,
+    steps: int,
+    eval_every: int,
+    n_envs: int,
+    seed: int,
+    run_dir: Path,
+    reward_bound: float | None,
+    config: str | os.PathLike[str] | dict[str, Any] | None,
+    resume: bool,
+    vec_env: str,
+    progress: bool,
+    start_method: str | None,
+) -> Path:
+    """The body of :func:`train`, run while this process holds the run directory's lock."""
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.logger import configure
@@ -304,19 +371,9 @@ def train(
         TestSetEvalCallback,
         latest_checkpoint,
     )
-    from spalp.rl.vec import VEC_ENV_KINDS, make_curriculum_vec_env
-    from spalp.teachers import Teacher, get_class
+    from spalp.rl.vec import make_curriculum_vec_env
+    from spalp.teachers import Teacher
 
-    steps = _positive_int("steps", steps)
-    eval_every = _positive_int("eval_every", eval_every)
-    n_envs = _positive_int("n_envs", n_envs)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    if vec_env not in VEC_ENV_KINDS:
-        raise ValueError(f"vec_env must be one of {VEC_ENV_KINDS}, got {vec_env!r}")
-    profile = get_profile(env_id)
-    teacher_key = get_class(teacher_name).name  # canonical name; ValueError if unknown
-    run_dir = Path(out)
     run_file = run_dir / RUN_FILE
     ckpt_dir = run_dir / CKPT_DIR
 
@@ -343,6 +400,12 @@ def train(
                     f"with {stored.get(key)!r}"
                 )
         state = latest_checkpoint(ckpt_dir)
+        if state is not None and steps < int(state["step"]):
+            raise ValueError(
+                f"steps = {steps} (--steps) is below the newest checkpoint of {run_dir}, at step "
+                f"{state['step']}: a run cannot be shortened; pass --steps {state['step']} or "
+                "more"
+            )
     elif run_file.exists():
         raise ValueError(
             f"{run_dir} already holds a run; pass resume=True (--resume) to continue it, or "
