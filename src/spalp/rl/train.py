@@ -25,6 +25,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from spalp._atomic import atomic_write_text
 from spalp._lock import DirectoryLockedError, directory_lock
 from spalp.rl.config import load_config, resolve_config
 from spalp.rl.profiles import TrainingProfile, get_profile
@@ -245,9 +246,7 @@ def _sac_kwargs(cfg: dict[str, Any], n_envs: int) -> dict[str, Any]:
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(data, indent=1) + "\n")
 
 
 def train(
