@@ -1,0 +1,47 @@
+"""The numbers do not move: a short toy sweep and a short SAC run reproduce main at 30dcde2.
+
+``tests/golden/main_30dcde2.json`` was written by ``tests/golden/record.py`` (its docstring has
+the command) on the code before the records-layer redesign. Integers must match exactly; floats
+to 1e-9 relative (the stored numbers are exact for this machine's BLAS; the margin only absorbs
+another CPU's rounding, far below any change of behaviour).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+GOLDEN = Path(__file__).parent / "golden"
+DATA = json.loads((GOLDEN / "main_30dcde2.json").read_text())
+_spec = importlib.util.spec_from_file_location("golden_record", GOLDEN / "record.py")
+record = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(record)
+
+
+def _close(actual, expected, what):
+    if isinstance(expected, dict):
+        assert sorted(actual) == sorted(expected), what
+        for key in expected:
+            _close(actual[key], expected[key], f"{what}.{key}")
+    elif isinstance(expected, list):
+        assert len(actual) == len(expected), what
+        for i, (a, e) in enumerate(zip(actual, expected, strict=True)):
+            _close(a, e, f"{what}[{i}]")
+    elif isinstance(expected, int) and not isinstance(expected, bool):
+        assert actual == expected, what
+    else:
+        np.testing.assert_allclose(actual, expected, rtol=1e-9, atol=1e-12, err_msg=what)
+
+
+def test_toy_sweep_reproduces_main(tmp_path):
+    _close(record._toy(tmp_path / "toy"), DATA["toy"], "toy")
+
+
+def test_sac_run_reproduces_main(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("Box2D")
+    _close(record._rl(tmp_path / "rl"), DATA["rl"], "rl")
