@@ -31,5 +31,8 @@ def rl_cli(*argv: str) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     add_train_parser(sub)
     add_evaluate_parser(sub)
-    args = parser.parse_args(list(argv))
+    try:
+        args = parser.parse_args(list(argv))
+    except SystemExit as exc:  # a bad flag: argparse printed why, as under `spalp`
+        return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
     return args.func(args)

@@ -296,7 +296,7 @@ def test_train_resume_and_evaluate_through_the_cli(tmp_path, tiny_config, capsys
     [
         (["--teacher", "goalgan"], "unknown teacher 'goalgan'"),
         (["--teacher", "random", "--reward-bound", "-0.1"], "spalp teacher only"),
-        (["--teacher", "spalp", "--reward-bound", "0.5"], "reward_bound must be in"),
+        (["--teacher", "spalp", "--reward-bound", "0.5"], "must be a number in (-1, 0)"),
         (["--teacher", "random", "--n-envs", "0"], "n_envs must be a positive integer"),
         (["--teacher", "random", "--resume"], "cannot resume"),
     ],

@@ -8,8 +8,16 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 __all__ = ["build_parser", "main"]
+
+
+#: ``spalp toy`` flags -> config keys (flags that are ``None`` were not given).
+TOY_FLAGS = (
+    "teacher", "reward_bound", "dims", "cubes", "growth", "transfer", "unlock", "episodes",
+    "seeds", "out", "jobs",
+)  # fmt: skip
 
 
 def _cmd_toy(args: argparse.Namespace) -> int:
@@ -17,25 +25,14 @@ def _cmd_toy(args: argparse.Namespace) -> int:
     from spalp.experiments.config import check_specs, load_config, merge_toy_config, toy_specs
     from spalp.experiments.sweep import aggregate, markdown_table, run_sweep
 
-    file_cfg = load_config(args.config) if args.config else {}
-    flags = {
-        "teacher": args.teacher,
-        "reward_bound": args.reward_bound,
-        "dims": args.dims,
-        "cubes": args.cubes,
-        "growth": args.growth,
-        "transfer": args.transfer,
-        "unlock": args.unlock,
-        "episodes": args.episodes,
-        "seeds": args.seeds,
-        "out": args.out,
-        "jobs": args.jobs,
-    }
-    cfg = merge_toy_config(file_cfg, flags)
+    file_cfg = load_config(args.config) if args.config is not None else {}
+    flags = {key: getattr(args, key) for key in TOY_FLAGS}
+    where = f"config file {args.config}" if args.config is not None else "toy config"
+    cfg = merge_toy_config(file_cfg, flags, where=where)
     if cfg["out"] is None:
         raise ValueError("give an output directory with --out (or 'out' in the config file)")
     specs = toy_specs(cfg)
-    check_specs(specs)
+    check_specs(specs, cfg.where("teacher", "teacher_options"))
     result = run_sweep(specs, cfg["out"], jobs=cfg["jobs"], progress=not args.quiet)
     table = markdown_table(aggregate(result.summaries))
     Path(cfg["out"], "table.md").write_text(table, encoding="utf-8")
@@ -60,23 +57,28 @@ def _report_failures(result) -> int:
 
 def _cmd_table1(args: argparse.Namespace) -> int:
     from spalp.experiments import toy  # noqa: F401
+    from spalp.experiments.config import check_value
     from spalp.experiments.sweep import run_sweep
-    from spalp.experiments.table1 import REWARD_BOUNDS, table1_specs, write_table1
+    from spalp.experiments.table1 import (
+        QUICK,
+        TABLE1_DEFAULTS,
+        TABLE1_FLAGS,
+        table1_specs,
+        write_table1,
+    )
 
-    seeds, episodes, bounds = args.seeds, args.episodes, args.reward_bounds
-    if args.quick:
-        seeds = seeds or 2
-        episodes = episodes or 10_000
-        bounds = bounds or [-0.2, -0.4, -0.6]
-    seeds = seeds or 3
-    episodes = episodes or 40_000
-    bounds = bounds or list(REWARD_BOUNDS)
-    if seeds < 1 or episodes < 1:
-        raise ValueError(f"need --seeds >= 1 and --episodes >= 1, got {seeds} and {episodes}")
-    if any(not -1 < b < 0 for b in bounds):
-        raise ValueError(f"reward bounds must lie in (-1, 0), got {bounds}")
+    given = {key: getattr(args, key) for key in TABLE1_FLAGS}
+    defaults = {**TABLE1_DEFAULTS, **(QUICK if args.quick else {})}
+    values = {key: defaults[key] if v is None else v for key, v in given.items()}
+    for key, value in given.items():  # list-level checks (each value was checked by argparse)
+        if value is not None:
+            check_value(value, TABLE1_FLAGS[key], "--" + key.replace("_", "-"))
     out = Path(args.out)
-    specs = table1_specs(seeds=range(seeds), episodes=episodes, reward_bounds=bounds)
+    specs = table1_specs(
+        seeds=range(values["seeds"]),
+        episodes=values["episodes"],
+        reward_bounds=values["reward_bounds"],
+    )
     start = time.perf_counter()
     result = run_sweep(specs, out, jobs=args.jobs, progress=not args.quiet)
     wall = time.perf_counter() - start
@@ -112,7 +114,7 @@ def _cmd_results(args: argparse.Namespace) -> int:
     try:
         import pandas  # noqa: F401
     except ImportError:
-        if args.csv or args.runs_csv or args.by:
+        if any(v is not None for v in (args.csv, args.runs_csv, args.by)):
             raise ValueError(
                 "--csv, --runs-csv and --by need pandas: pip install 'spalp-rl[results]'"
             ) from None
@@ -132,7 +134,7 @@ def _cmd_results(args: argparse.Namespace) -> int:
     if metrics is None:
         available = metric_columns(df)
         metrics = [m for m in HEADLINE_METRICS if m in available] or available
-    by = args.by or list(DEFAULT_BY)
+    by = args.by if args.by is not None else list(DEFAULT_BY)
     agg = aggregate_results(df, by=by, metrics=metrics)
     if args.csv:
         agg.to_csv(args.csv, index=False)
@@ -155,7 +157,7 @@ def _results_without_pandas(args: argparse.Namespace) -> int:
     if not summaries:
         print(f"error: no finished runs (summary.json) under {args.dir}", file=sys.stderr)
         return 2
-    for metric in args.metric or ["final_mastered"]:
+    for metric in args.metric if args.metric is not None else ["final_mastered"]:
         print(markdown_table(aggregate(summaries, metric), metric), end="")
     return 0
 
@@ -165,10 +167,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from spalp.experiments.sweep import aggregate, markdown_table, run_sweep
 
     cfg = load_sweep_config(args.config)
-    out = args.out or cfg.out
+    out = args.out if args.out is not None else cfg.out
     if out is None:
         raise ValueError("give an output directory with --out (or 'out' in the config file)")
-    backend = args.backend or cfg.backend
+    backend = args.backend if args.backend is not None else cfg.backend
     ray_options = dict(cfg.ray)
     if args.address is not None:
         ray_options["address"] = args.address
@@ -204,68 +206,101 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return _report_failures(result)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="spalp", description="Curriculum teachers (Random, ALP-GMM, SPALP) for RL."
-    )
-    parser.add_argument("--version", action="version", version=_version())
-    sub = parser.add_subparsers(dest="command", required=True)
+def _flag(schema: dict[str, Any], key: str, **extra: Any) -> dict[str, Any]:
+    """argparse keywords of the flag of ``key``: the schema's type (same checks as the files)."""
+    from spalp.experiments.config import flag_type
+
+    return {"type": flag_type(schema[key], key), "metavar": key.upper(), **extra}
+
+
+def _add_toy_parser(sub: argparse._SubParsersAction) -> None:
+    from spalp.experiments.config import TOY_SCHEMA as S
 
     toy = sub.add_parser("toy", help="teachers on the toy hypercube")
     toy.add_argument("--config", help="TOML/YAML/JSON file with the same keys; flags override it")
-    toy.add_argument("--teacher", nargs="+", choices=["random", "alp-gmm", "spalp"])
-    toy.add_argument("--reward-bound", type=float, nargs="+", help="SPALP r_b value(s)")
-    toy.add_argument("--dims", type=int, help="relevant dimensions d (default 2)")
     toy.add_argument(
-        "--cubes", type=int, help="cubes per dimension (default 10 for d=2, 5 for d=3)"
+        "--teacher", nargs="+", **_flag(S, "teacher"), help="random, alp-gmm and/or spalp"
     )
-    toy.add_argument("--growth", choices=["linear", "sigmoid"])
-    toy.add_argument("--transfer", action="store_true", default=None)
-    toy.add_argument("--unlock", choices=["face", "diagonal"])
-    toy.add_argument("--episodes", type=int)
-    toy.add_argument("--seeds", type=int, nargs="+")
-    toy.add_argument("--out", help="sweep directory")
-    toy.add_argument("--jobs", type=int, help="worker processes (default: number of cores)")
+    toy.add_argument(
+        "--reward-bound", nargs="+", **_flag(S, "reward_bound"), help="SPALP r_b value(s)"
+    )
+    toy.add_argument("--dims", **_flag(S, "dims"), help="relevant dimensions d (default 2)")
+    toy.add_argument(
+        "--cubes", **_flag(S, "cubes"), help="cubes per dimension (default 10 for d=2, 5 for d=3)"
+    )
+    toy.add_argument("--growth", choices=S["growth"].choices)
+    toy.add_argument(
+        "--transfer", action=argparse.BooleanOptionalAction, default=None,
+        help="transfer learning between cubes (--no-transfer: off, overriding the file)",
+    )  # fmt: skip
+    toy.add_argument("--unlock", choices=S["unlock"].choices)
+    toy.add_argument("--episodes", **_flag(S, "episodes"), help="episodes per run")
+    toy.add_argument("--seeds", nargs="+", **_flag(S, "seeds"), help="seeds (default 0 1 2)")
+    toy.add_argument("--out", **_flag(S, "out"), help="sweep directory")
+    toy.add_argument("--jobs", **_flag(S, "jobs"), help="worker processes (default: cores)")
     toy.add_argument("--quiet", action="store_true", help="no progress bar")
     toy.set_defaults(func=_cmd_toy)
+
+
+def _add_table1_parser(sub: argparse._SubParsersAction) -> None:
+    from spalp.experiments.config import TOY_SCHEMA
+    from spalp.experiments.table1 import TABLE1_FLAGS as F
 
     rep = sub.add_parser("reproduce", help="reproduce a table of the paper")
     rep_sub = rep.add_subparsers(dest="what", required=True)
     t1 = rep_sub.add_parser("table1", help="the toy table: 8 configurations x teachers x r_b")
-    t1.add_argument("--seeds", type=int, help="number of seeds (default 3)")
-    t1.add_argument("--episodes", type=int, help="episodes per run (default 40000)")
-    t1.add_argument("--reward-bounds", type=float, nargs="+", help="default -0.1 ... -0.9")
+    t1.add_argument("--seeds", **_flag(F, "seeds"), help="number of seeds: 0 .. N-1 (default 3)")
+    t1.add_argument("--episodes", **_flag(F, "episodes"), help="episodes per run (default 40000)")
     t1.add_argument(
-        "--quick", action="store_true", help="2 seeds, 10000 episodes, r_b -0.2/-0.4/-0.6"
+        "--reward-bounds", nargs="+", **_flag(F, "reward_bounds"), help="default -0.1 ... -0.9"
     )
-    t1.add_argument("--jobs", type=int)
-    t1.add_argument("--out", required=True)
+    t1.add_argument(
+        "--quick", action="store_true",
+        help="defaults of 2 seeds, 10000 episodes, r_b -0.2/-0.4/-0.6 (flags given still win)",
+    )  # fmt: skip
+    t1.add_argument("--jobs", **_flag(TOY_SCHEMA, "jobs"))
+    t1.add_argument("--out", **_flag(TOY_SCHEMA, "out"), required=True)
     t1.add_argument("--no-plots", action="store_true")
     t1.add_argument("--quiet", action="store_true")
     t1.set_defaults(func=_cmd_table1)
+
+
+def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
+    from spalp.experiments.config import RAY_SCHEMA, SWEEP_SCHEMA
 
     sw = sub.add_parser(
         "sweep", help="a grid of runs (toy or RL) from a config file, local pool or Ray"
     )
     sw.add_argument("config", help="sweep config (TOML/YAML/JSON), see docs/sweeps.md")
-    sw.add_argument("--backend", choices=["local", "ray"], help="default: the config's, or local")
     sw.add_argument(
-        "--address", help="Ray cluster: 'auto' or 'ray://host:10001' (default: a local instance)"
+        "--backend", choices=SWEEP_SCHEMA["backend"].choices, help="default: the config's, or local"
+    )
+    sw.add_argument(
+        "--address",
+        **_flag(RAY_SCHEMA, "address"),
+        help="Ray cluster: 'auto' or 'ray://host:10001' (default: a local instance)",
     )
     sw.add_argument(
         "--transfer",
-        choices=["return", "shared"],
+        choices=RAY_SCHEMA["transfer"].choices,
         help="Ray: tasks return the run files to the driver (default), or write a shared --out",
     )
     sw.add_argument(
-        "--jobs", type=int, help="local: worker processes; ray: CPUs of a local instance"
+        "--jobs", **_flag(SWEEP_SCHEMA, "jobs"),
+        help="local: worker processes; ray: CPUs of a local instance",
+    )  # fmt: skip
+    sw.add_argument(
+        "--out", **_flag(SWEEP_SCHEMA, "out"), help="sweep directory (default: the config's 'out')"
     )
-    sw.add_argument("--out", help="sweep directory (default: the config's 'out')")
     sw.add_argument(
         "--retry-failed", action="store_true", help="rerun runs that failed before (failed.json)"
     )
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
+
+
+def _add_results_parser(sub: argparse._SubParsersAction) -> None:
+    from spalp.experiments.config import SWEEP_SCHEMA
 
     res = sub.add_parser("results", help="table of the runs under a sweep directory")
     res.add_argument("dir")
@@ -275,10 +310,21 @@ def build_parser() -> argparse.ArgumentParser:
     res.add_argument(
         "--by", nargs="+", help="grouping columns (default: kind env teacher), e.g. env.growth"
     )
-    res.add_argument("--csv", help="write the aggregated table (mean, se, n) to this CSV file")
-    res.add_argument("--runs-csv", help="write the per-run table to this CSV file")
+    csv = _flag(SWEEP_SCHEMA, "out", metavar="FILE")
+    res.add_argument("--csv", **csv, help="write the aggregated table (mean, se, n) to this file")
+    res.add_argument("--runs-csv", **csv, help="write the per-run table to this CSV file")
     res.set_defaults(func=_cmd_results)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="spalp", description="Curriculum teachers (Random, ALP-GMM, SPALP) for RL."
+    )
+    parser.add_argument("--version", action="version", version=_version())
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    for add in (_add_toy_parser, _add_table1_parser, _add_sweep_parser, _add_results_parser):
+        add(sub)
     for module, fns in (
         ("spalp.experiments.plots", ("add_plot_parser",)),
         ("spalp.rl.cli", ("add_train_parser", "add_evaluate_parser")),
@@ -300,7 +346,10 @@ def _version() -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # bad flags (argparse printed why), --help, --version
+        return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError, TypeError) as exc:

@@ -5,12 +5,17 @@
 - ``spalp/StumpTracks-v0``: BipedalWalker with a parametric terrain of stumps (``rl`` extra).
 - ``spalp/BallCatching-v0``: a MuJoCo arm catching thrown balls (``mujoco`` extra).
 
-Importing this package registers the two Gymnasium ids when Gymnasium is installed; the simulators
-themselves are imported only when an environment is made.
+Importing this package registers the two Gymnasium ids when Gymnasium is installed, without
+importing Gymnasium itself: if it is not imported yet, the ids are registered the moment it is
+(so ``import spalp.envs`` stays light, and ``gymnasium.make("spalp/...")`` works after it in
+either order). The simulators are imported only when an environment is made.
 """
 
 from __future__ import annotations
 
+import importlib.abc
+import importlib.util
+import sys
 from typing import Any
 
 __all__ = ["HypercubeEnv", "register_envs"]
@@ -35,6 +40,46 @@ def register_envs() -> None:
             )
 
 
+class _RegisterAfterImport(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Finds ``gymnasium`` like the other finders do, and registers spalp's ids once it ran."""
+
+    def __init__(self) -> None:
+        self._loader: Any = None
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        if fullname != "gymnasium":
+            return None
+        for finder in sys.meta_path:  # the spec the other finders would give
+            if finder is self or not hasattr(finder, "find_spec"):
+                continue
+            spec = finder.find_spec(fullname, path, target)
+            if spec is not None:
+                break
+        else:
+            return None
+        if spec.loader is not None:
+            self._loader, spec.loader = spec.loader, self
+        return spec
+
+    def create_module(self, spec: Any) -> Any:
+        return self._loader.create_module(spec)
+
+    def exec_module(self, module: Any) -> None:
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)
+        self._loader.exec_module(module)
+        module.__spec__.loader = self._loader
+        register_envs()
+
+
+def _register_now_or_on_import() -> None:
+    if "gymnasium" in sys.modules:
+        register_envs()
+    elif importlib.util.find_spec("gymnasium") is not None:
+        if not any(isinstance(f, _RegisterAfterImport) for f in sys.meta_path):
+            sys.meta_path.insert(0, _RegisterAfterImport())
+
+
 def __getattr__(name: str) -> Any:
     if name == "HypercubeEnv":
         from spalp.envs.hypercube import HypercubeEnv
@@ -43,4 +88,4 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'spalp.envs' has no attribute {name!r}")
 
 
-register_envs()
+_register_now_or_on_import()

@@ -2,13 +2,26 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from spalp.experiments.config import (
+    EPISODES,
+    REWARD_BOUND,
+    SEEDS,
+    TOY_ENV_SCHEMA,
+    TOY_TEACHER_KEYS,
+    Field,
+    check_distinct,
+    check_options,
+    check_table,
+)
 from spalp.experiments.io import atomic_write_bytes
 from spalp.experiments.runs import RunSpec
 from spalp.experiments.sweep import teacher_label
@@ -16,7 +29,11 @@ from spalp.experiments.sweep import teacher_label
 __all__ = [
     "FIXED_REWARD_BOUND",
     "PAPER_TABLE1",
+    "QUICK",
     "REWARD_BOUNDS",
+    "TABLE1_DEFAULTS",
+    "TABLE1_FLAGS",
+    "TABLE1_SCHEMA",
     "TOY_CONFIGS",
     "env_label",
     "table1_markdown",
@@ -57,6 +74,40 @@ PAPER_TABLE1: dict[tuple[int, str, bool], dict[str, tuple[float, float, float | 
 }  # fmt: skip
 
 
+#: The arguments of :func:`table1_specs` (the one schema layer of :mod:`spalp.experiments.config`).
+TABLE1_SCHEMA: dict[str, Field] = {
+    "seeds": SEEDS,
+    "episodes": EPISODES,
+    "reward_bounds": replace(REWARD_BOUND, many="list", unique=True),
+    "unlock": TOY_ENV_SCHEMA["unlock"],
+    "env_options": Field(dict, nullable=True),
+    "teacher_options": Field(dict, nullable=True),
+}
+#: The flags of ``spalp reproduce table1``: ``--seeds N`` is a number of seeds (0 .. N-1).
+TABLE1_FLAGS: dict[str, Field] = {
+    "seeds": Field(int, ge=1, le=1000, help="number of seeds"),
+    "episodes": EPISODES,
+    "reward_bounds": TABLE1_SCHEMA["reward_bounds"],
+}
+#: ``spalp reproduce table1`` without flags: 3 seeds, 40 000 episodes, r_b -0.1 ... -0.9.
+TABLE1_DEFAULTS: dict[str, Any] = {
+    "seeds": 3,
+    "episodes": 40_000,
+    "reward_bounds": list(REWARD_BOUNDS),
+}
+#: ``--quick``: what it changes in :data:`TABLE1_DEFAULTS` (flags given still win).
+QUICK: dict[str, Any] = {"seeds": 2, "episodes": 10_000, "reward_bounds": [-0.2, -0.4, -0.6]}
+#: Environment options that the eight configurations (or ``unlock``) set: option -> who sets it.
+TABLE1_ENV_KEYS = {
+    "dims": "the table's eight configurations",
+    "cubes_per_dim": "the table's eight configurations",
+    "growth": "the table's eight configurations",
+    "transfer": "the table's eight configurations",
+    "unlock": "the argument 'unlock'",
+    "seed": "the argument 'seeds'",
+}
+
+
 def env_label(d: int, growth: str, transfer: bool) -> str:
     return f"d{d}-{growth}-{'tl' if transfer else 'notl'}"
 
@@ -70,33 +121,59 @@ def table1_specs(
     env_options: dict[str, Any] | None = None,
     teacher_options: dict[str, Any] | None = None,
 ) -> list[RunSpec]:
-    """Every run of the table: 8 configurations x (random, ALP-GMM, SPALP per r_b) x seeds."""
+    """Every run of the table: 8 configurations x (random, ALP-GMM, SPALP per r_b) x seeds.
+
+    The arguments are validated (:data:`TABLE1_SCHEMA`); ``env_options`` may not set what the
+    configurations set (``dims``, ``cubes_per_dim``, ``growth``, ``transfer``), nor ``unlock`` or
+    ``seed``: the labels would not show it.
+    """
+    args = check_table(
+        {
+            "seeds": seeds, "episodes": episodes, "reward_bounds": reward_bounds,
+            "unlock": unlock, "env_options": env_options, "teacher_options": teacher_options,
+        },
+        TABLE1_SCHEMA, where="table1_specs",
+    )  # fmt: skip
+    schema = {k: v for k, v in TOY_ENV_SCHEMA.items() if k not in TABLE1_ENV_KEYS}
+    extra_env = check_options(
+        args["env_options"] or {}, schema, TABLE1_ENV_KEYS, where="table1_specs",
+        section="env_options",
+    )  # fmt: skip
+    teachers = _teachers(args["teacher_options"] or {}, args["reward_bounds"])
     specs = []
     for d, n, growth, tl in TOY_CONFIGS:
-        env = {"dims": d, "cubes_per_dim": n, "growth": growth, "transfer": tl, "unlock": unlock}
-        env.update(env_options or {})
-        teachers = [("random", {}), ("alp-gmm", dict(teacher_options or {}))]
-        teachers += [
-            ("spalp", {**(teacher_options or {}), "reward_bound": float(rb)})
-            for rb in reward_bounds
-        ]
-        for name, options in teachers:
-            opts = {} if name == "random" else options
-            for seed in seeds:
-                specs.append(
-                    RunSpec(
-                        kind="toy",
-                        env=env,
-                        teacher={"name": name, "options": opts},
-                        seed=int(seed),
-                        episodes=int(episodes),
-                        labels={
-                            "env": env_label(d, growth, tl),
-                            "teacher": teacher_label(name, opts),
-                        },
-                    )
+        env = {"dims": d, "cubes_per_dim": n, "growth": growth, "transfer": tl,
+               "unlock": args["unlock"], **extra_env}  # fmt: skip
+        for (name, options), seed in itertools.product(teachers, args["seeds"]):
+            specs.append(
+                RunSpec(
+                    kind="toy",
+                    env=env,
+                    teacher={"name": name, "options": dict(options)},
+                    seed=seed,
+                    episodes=args["episodes"],
+                    labels={
+                        "env": env_label(d, growth, tl),
+                        "teacher": teacher_label(name, options),
+                    },
                 )
+            )
+    check_distinct(specs, "table1_specs", "reward bounds that differ in their first 6 digits")
     return specs
+
+
+def _teachers(
+    options: dict[str, Any], reward_bounds: Sequence[float]
+) -> list[tuple[str, dict[str, Any]]]:
+    """The table's teachers: random, ALP-GMM and SPALP at each bound, with their options."""
+    for key in TOY_TEACHER_KEYS:
+        if key in options:
+            raise ValueError(
+                f"table1_specs: [teacher_options] {key} conflicts with the table, which sets "
+                f"it; allowed: the other options of the alp-gmm and spalp teachers"
+            )
+    spalp = [("spalp", {**options, "reward_bound": float(rb)}) for rb in reward_bounds]
+    return [("random", {}), ("alp-gmm", dict(options)), *spalp]
 
 
 def _stats(values: Sequence[float]) -> tuple[float, float, int]:

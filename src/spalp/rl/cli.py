@@ -17,6 +17,9 @@ import argparse
 import sys
 from typing import Any
 
+from spalp.rl.config import TRAIN_ARGS
+from spalp.schema import OUT, flag_type
+
 __all__ = ["add_evaluate_parser", "add_train_parser", "run_evaluate", "run_train"]
 
 TEACHERS = ("random", "alp-gmm", "spalp")
@@ -26,6 +29,11 @@ def _profiles() -> list[str]:
     from spalp.rl.profiles import PROFILES
 
     return sorted(PROFILES)
+
+
+def _arg(key: str) -> Any:
+    """The argparse type of ``--<key>``: the same checks as the config files (TRAIN_ARGS)."""
+    return flag_type(TRAIN_ARGS[key], key)
 
 
 def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -39,15 +47,21 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("env", help=f"training profile: {', '.join(_profiles())}")
     p.add_argument("--teacher", required=True, help=f"one of {', '.join(TEACHERS)}")
     p.add_argument(
-        "--reward-bound", type=float, default=None, metavar="RB",
+        "--reward-bound",
+        type=_arg("reward_bound"),
+        default=None,
+        metavar="RB",
         help="SPALP's reward bound r_b in (-1, 0) (spalp only; default: the profile's, -0.1 "
         "for stump-tracks as in the SPALP paper)",
     )
-    p.add_argument("--steps", type=int, required=True, help="total env steps of the run")
-    p.add_argument("--eval-every", type=int, required=True, help="env steps between evaluations")
-    p.add_argument("--n-envs", type=int, default=1, help="env workers (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--steps", type=_arg("steps"), required=True, help="total env steps of the run")
+    p.add_argument(
+        "--eval-every", type=_arg("eval_every"), required=True,
+        help="env steps between evaluations",
+    )  # fmt: skip
+    p.add_argument("--n-envs", type=_arg("n_envs"), default=1, help="env workers (default 1)")
+    p.add_argument("--seed", type=_arg("seed"), default=0, help="seed (default 0)")
+    p.add_argument("--out", type=flag_type(OUT, "out"), required=True, help="run directory")
     p.add_argument("--config", default=None, help="TOML / YAML / JSON config file")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
@@ -65,7 +79,7 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
         "appended to RUN_DIR/reevaluation.csv.",
     )
     p.add_argument("run_dir", help="a directory written by 'spalp train'")
-    p.add_argument("--n-tasks", type=int, default=None, help="first N test tasks only")
+    p.add_argument("--n-tasks", type=_arg("n_tasks"), default=None, help="first N test tasks only")
     p.set_defaults(func=run_evaluate)
     return p
 

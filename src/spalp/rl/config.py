@@ -1,7 +1,10 @@
 """The ``spalp train`` configuration: schema, defaults, file loading and validation.
 
 A config file (TOML, YAML or JSON, chosen by its suffix) has up to six sections, each optional;
-unknown sections or keys are a ``ValueError`` naming the allowed ones::
+unknown sections or keys, and bad values, are a ``ValueError`` naming the file, the key and what
+is allowed. Values are checked by the shared schema (:data:`SCHEMA`, built from
+:class:`spalp.schema.Field`): a bool is not a number, an integer key takes no float,
+counts have maxima, strings are not booleans::
 
     [sac]                 # Stable-Baselines3 SAC settings
     learning_rate = 1e-3
@@ -47,14 +50,23 @@ Defaults are in :data:`SAC_DEFAULTS` (the reference SAC settings for the walker)
 from __future__ import annotations
 
 import copy
-import json
-import math
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DEFAULTS", "SAC_DEFAULTS", "load_config", "resolve_config"]
+from spalp.schema import (
+    MAX_STEPS,
+    N_ENVS,
+    REWARD_BOUND,
+    SEED,
+    STEPS,
+    Field,
+    check_table,
+)
+from spalp.schema import load_config as read_config_file
+
+__all__ = ["DEFAULTS", "SAC_DEFAULTS", "SCHEMA", "TRAIN_ARGS", "load_config", "resolve_config"]
 
 #: SAC settings: the closest SB3 equivalents of the ALP-GMM paper's Spinning Up SAC
 #: (shared/reference/stump-tracks.md).
@@ -89,105 +101,53 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 ACTIVATIONS = ("relu", "tanh", "elu", "leaky_relu")
+#: Most env steps of one episode.
+MAX_EPISODE_STEPS = 10**8
 
-
-# ---------------------------------------------------------------------- validators
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _is_real(v: Any) -> bool:
-    return (isinstance(v, int | float) and not isinstance(v, bool)) and math.isfinite(v)
-
-
-def _pos_real(v: Any) -> bool:
-    return _is_real(v) and v > 0
-
-
-def _pos_int(v: Any) -> bool:
-    return _is_int(v) and v > 0
-
-
-def _nonneg_int(v: Any) -> bool:
-    return _is_int(v) and v >= 0
-
-
-def _optional(check: Callable[[Any], bool]) -> Callable[[Any], bool]:
-    return lambda v: v is None or check(v)
-
-
-_SCHEMA: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
+#: Each section's keys (the shared :class:`~spalp.schema.Field` schema); the
+#: ``[teacher]`` section is checked by the teacher's constructor.
+SCHEMA: dict[str, dict[str, Field]] = {
     "sac": {
-        "learning_rate": (_pos_real, "a positive number"),
-        "buffer_size": (_pos_int, "a positive integer"),
-        "batch_size": (_pos_int, "a positive integer"),
-        "gamma": (lambda v: _is_real(v) and 0 <= v <= 1, "a number in [0, 1]"),
-        "tau": (lambda v: _is_real(v) and 0 < v <= 1, "a number in (0, 1]"),
-        "ent_coef": (lambda v: _pos_real(v) or v == "auto", "a positive number or 'auto'"),
-        "learning_starts": (_nonneg_int, "a non-negative integer"),
-        "train_freq": (_pos_int, "a positive integer (vec-env steps)"),
-        "gradient_steps": (lambda v: _pos_int(v) or v == "auto", "a positive integer or 'auto'"),
-        "net_arch": (
-            lambda v: isinstance(v, list) and len(v) > 0 and all(_pos_int(x) for x in v),
-            "a non-empty list of positive integers",
-        ),
-        "activation": (lambda v: v in ACTIVATIONS, f"one of {ACTIVATIONS}"),
-        "device": (lambda v: isinstance(v, str) and v != "", "a torch device string"),
+        "learning_rate": Field(float, gt=0),
+        "buffer_size": Field(int, ge=1, le=10**9),
+        "batch_size": Field(int, ge=1, le=10**7),
+        "gamma": Field(float, ge=0, le=1),
+        "tau": Field(float, gt=0, le=1),
+        "ent_coef": Field(float, gt=0, also=("auto",)),
+        "learning_starts": Field(int, ge=0, le=MAX_STEPS),
+        "train_freq": Field(int, ge=1, le=10**7, help="vec-env steps"),
+        "gradient_steps": Field(int, ge=1, le=10**7, also=("auto",)),
+        "net_arch": Field(int, ge=1, le=10**5, many="list"),
+        "activation": Field(str, choices=ACTIVATIONS),
+        "device": Field(str, help="a torch device"),
     },
     "env": {
-        "max_episode_steps": (_optional(_pos_int), "a positive integer or absent"),
-        "kwargs": (lambda v: isinstance(v, dict), "a table / mapping"),
+        "max_episode_steps": Field(int, ge=1, le=MAX_EPISODE_STEPS, nullable=True),
+        "kwargs": Field(dict, help="gym.make keyword arguments"),
     },
     "evaluation": {
-        "n_tasks": (_optional(_pos_int), "a positive integer or absent"),
-        "threshold": (_optional(_is_real), "a number or absent"),
-        "max_episode_steps": (_optional(_pos_int), "a positive integer or absent"),
-        "seed": (_nonneg_int, "a non-negative integer"),
-        "deterministic": (
-            lambda v: v is None or isinstance(v, bool), "true, false or absent (the profile's)"
-        ),
+        "n_tasks": Field(int, ge=1, le=10**6, nullable=True),
+        "threshold": Field(float, nullable=True),
+        "max_episode_steps": Field(int, ge=1, le=MAX_EPISODE_STEPS, nullable=True),
+        "seed": SEED,
+        "deterministic": Field(bool, nullable=True, help="absent: the profile's"),
     },
     "checkpoint": {
-        "keep_models": (_nonneg_int, "a non-negative integer (0 keeps all)"),
-        "save_replay_buffer": (lambda v: isinstance(v, bool), "true or false"),
+        "keep_models": Field(int, ge=0, le=10**6, help="0 keeps all"),
+        "save_replay_buffer": Field(bool),
     },
-    "logging": {"tensorboard": (lambda v: isinstance(v, bool), "true or false")},
+    "logging": {"tensorboard": Field(bool)},
 }
 
-
-def _read(path: Path) -> dict[str, Any]:
-    suffix = path.suffix.lower()
-    text = path.read_text(encoding="utf-8")
-    if suffix == ".toml":
-        import tomllib
-
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"config file {path} is not valid TOML: {exc}") from exc
-    elif suffix in (".yaml", ".yml"):
-        try:
-            import yaml
-        except ImportError as exc:
-            raise ValueError(f"reading {path} needs PyYAML; use a .toml or .json config") from exc
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"config file {path} is not valid YAML: {exc}") from exc
-    elif suffix == ".json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"config file {path} is not valid JSON: {exc}") from exc
-    else:
-        raise ValueError(
-            f"config file {path}: unknown format {suffix!r}; use .toml, .yaml or .json"
-        )
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ValueError(f"config file {path} must hold a table / mapping at the top level")
-    return data
+#: The numeric arguments of ``spalp train`` / :func:`spalp.rl.train.train`.
+TRAIN_ARGS: dict[str, Field] = {
+    "steps": STEPS,
+    "eval_every": Field(int, ge=1, le=MAX_STEPS, help="env steps between evaluations"),
+    "n_envs": N_ENVS,
+    "seed": SEED,
+    "reward_bound": REWARD_BOUND,
+    "n_tasks": SCHEMA["evaluation"]["n_tasks"],
+}
 
 
 def load_config(source: str | os.PathLike[str] | Mapping[str, Any] | None) -> dict[str, Any]:
@@ -196,19 +156,19 @@ def load_config(source: str | os.PathLike[str] | Mapping[str, Any] | None) -> di
         return {}
     if isinstance(source, Mapping):
         data = copy.deepcopy(dict(source))
-        where = "config"
+        where = "training config"
     else:
         path = Path(source)
         if not path.is_file():
             raise FileNotFoundError(f"config file {path} does not exist")
-        data = _read(path)
+        data = read_config_file(path)
         where = f"config file {path}"
     validate_config(data, where=where)
     return data
 
 
 def validate_config(data: Mapping[str, Any], *, where: str = "config") -> None:
-    """Raise ``ValueError`` on unknown sections / keys or badly typed values."""
+    """Raise ``ValueError`` on unknown sections / keys or bad values (:data:`SCHEMA`)."""
     for section, values in data.items():
         if section not in DEFAULTS:
             raise ValueError(
@@ -216,17 +176,8 @@ def validate_config(data: Mapping[str, Any], *, where: str = "config") -> None:
             )
         if not isinstance(values, Mapping):
             raise ValueError(f"{where}: [{section}] must be a table / mapping, got {values!r}")
-        if section == "teacher":
-            continue  # checked by the teacher's constructor
-        schema = _SCHEMA[section]
-        for key, value in values.items():
-            if key not in schema:
-                raise ValueError(
-                    f"{where}: unknown key {key!r} in [{section}]; allowed: {', '.join(schema)}"
-                )
-            check, expected = schema[key]
-            if not check(value):
-                raise ValueError(f"{where}: [{section}] {key} must be {expected}, got {value!r}")
+        if section != "teacher":  # the teacher's constructor checks its options
+            check_table(values, SCHEMA[section], where=where, section=section, fill=False)
 
 
 def resolve_config(
