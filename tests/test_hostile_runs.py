@@ -60,3 +60,14 @@ def test_a_refused_sweep_leaves_sweep_json_as_it_was(sweep):
         run_sweep(longer, sweep, jobs=1, progress=False)
     assert (sweep / "sweep.json").read_bytes() == before
     assert json.loads(before)["runs"]
+
+
+def test_results_command_names_damaged_runs(sweep, capsys):
+    from spalp.cli import main
+
+    (_seed_dir(sweep, 2) / "summary.json").write_text("{truncated")
+    assert main(["results", str(sweep)]) == 0
+    captured = capsys.readouterr()
+    assert "| 2 |" in captured.out  # the two readable runs
+    assert "1 damaged" in captured.out
+    assert "seed2" in captured.err and "summary.json" in captured.err

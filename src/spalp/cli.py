@@ -122,6 +122,7 @@ def _cmd_results(args: argparse.Namespace) -> int:
     from spalp.experiments.results import (
         DEFAULT_BY,
         aggregate_results,
+        damaged_runs,
         format_table,
         load_results,
         metric_columns,
@@ -142,18 +143,27 @@ def _cmd_results(args: argparse.Namespace) -> int:
     counts = df["status"].value_counts().to_dict()
     print(
         f"\n{len(df)} runs: {counts.get('ok', 0)} finished, {counts.get('failed', 0)} failed, "
-        f"{counts.get('unfinished', 0)} unfinished"
+        f"{counts.get('unfinished', 0)} unfinished, {counts.get('damaged', 0)} damaged"
     )
+    _report_damaged(damaged_runs(df))
     for path in (args.csv, args.runs_csv):
         if path:
             print(f"wrote {path}")
     return 0
 
 
+def _report_damaged(problems: list[str]) -> None:
+    """Name every run that could not be read (left out of the table, never silently)."""
+    for problem in problems:
+        print(f"warning: damaged run left out of the table: {problem}", file=sys.stderr)
+
+
 def _results_without_pandas(args: argparse.Namespace) -> int:
     from spalp.experiments.sweep import aggregate, load_summaries, markdown_table
 
-    summaries = load_summaries(args.dir)
+    damaged: list[str] = []
+    summaries = load_summaries(args.dir, damaged=damaged)
+    _report_damaged(damaged)
     if not summaries:
         print(f"error: no finished runs (summary.json) under {args.dir}", file=sys.stderr)
         return 2

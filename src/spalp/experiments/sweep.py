@@ -339,9 +339,27 @@ def _tick(bar) -> None:
         bar.update(1)
 
 
-def load_summaries(sweep_dir: str | Path) -> list[dict[str, Any]]:
-    """Every ``summary.json`` below ``sweep_dir`` (recursively)."""
-    return [read_json(p) for p in sorted(Path(sweep_dir).rglob(SUMMARY))]
+def load_summaries(
+    sweep_dir: str | Path, damaged: list[str] | None = None
+) -> list[dict[str, Any]]:
+    """Every readable ``summary.json`` below ``sweep_dir`` (recursively).
+
+    An unreadable one raises ``ValueError`` naming it, unless ``damaged`` is given: then it is
+    left out and ``"<path>: <what is wrong>"`` is appended to ``damaged``.
+    """
+    summaries = []
+    for path in sorted(Path(sweep_dir).rglob(SUMMARY)):
+        try:
+            summary = read_json(path)
+            if not isinstance(summary, dict):
+                raise ValueError(f"{path} is not a JSON object")
+        except ValueError as exc:
+            if damaged is None:
+                raise
+            damaged.append(str(exc) if str(path) in str(exc) else f"{path}: {exc}")
+            continue
+        summaries.append(summary)
+    return summaries
 
 
 def aggregate(
