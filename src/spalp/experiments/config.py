@@ -301,7 +301,10 @@ def toy_specs(cfg: Mapping[str, Any]) -> list[RunSpec]:
 
 def check_distinct(specs: Sequence[RunSpec], where: str, hint: str) -> None:
     """``ValueError`` when several runs would share a run directory (their labels and seed)."""
-    paths = [s.relpath for s in specs]
+    try:
+        paths = [s.relpath for s in specs]
+    except ValueError as exc:  # a label that names no directory
+        raise ValueError(f"{where}: {exc}") from None
     dupes = sorted({str(p) for p in paths if paths.count(p) > 1})
     if dupes:
         raise ValueError(f"{where}: several runs get the same directory {dupes[:3]}: give {hint}")
