@@ -10,6 +10,9 @@ Prints (no asserts), per teacher (random, alp-gmm, spalp):
 - milliseconds per fit of the 9 candidate mixtures (k = 2..10) on 250 rows in d = 2 and 3 task
   dimensions (so 3 and 4 columns with the ALP), median over repeats, for both GMM backends (both
   run with BLAS/OpenMP threads limited to 1 by ``fit_best_mixture``);
+- seconds for 100 000 ALP-GMM updates on one repeated task, on five repeated corner tasks mixed
+  with sampled ones, and on sampled tasks (duplicate tasks must not make the exact neighbour
+  search slower than distinct ones);
 - peak traced memory (``tracemalloc``) over a run of 100 000 episodes, and the size of the state
   file saved at its end.
 
@@ -137,6 +140,28 @@ def time_lookups(sizes: tuple[int, ...], dim: int, seed: int, batch: int = 250) 
     return out
 
 
+REPEATED_CASES = ("one repeated task", "corners + sampled", "sampled")
+
+
+def time_repeated(case: str, n: int, dim: int, seed: int) -> float:
+    """Wall seconds of ``n`` ALP-GMM episodes (sample + update, fits included) whose updates
+    report one repeated task, five repeated corner tasks on every other episode (sampled tasks in
+    between), or the sampled tasks (see :data:`REPEATED_CASES`)."""
+    teacher = build("alp-gmm", dim, seed)
+    rng = np.random.default_rng(seed + 1)
+    corners = np.vstack([np.zeros(dim), np.ones(dim), np.full(dim, 0.5), np.eye(dim)])[:5]
+    rewards = rng.random(n)
+    t0 = time.perf_counter()
+    for i in range(n):
+        task = teacher.sample()
+        if case == REPEATED_CASES[0]:
+            task = corners[2]
+        elif case == REPEATED_CASES[1] and i % 2:
+            task = corners[i // 2 % len(corners)]
+        teacher.update(task, float(rewards[i]))
+    return time.perf_counter() - t0
+
+
 def fit_rows(dim: int, seed: int, n: int = 250) -> np.ndarray:
     """Rows ``[task..., ALP]`` like a fit window: uniform tasks, ALP high in one corner."""
     rng = np.random.default_rng(seed)
@@ -189,6 +214,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--long-episodes", type=int, default=100000, help="ALP-GMM amortised run; 0 skips it"
     )
+    parser.add_argument(
+        "--repeated-episodes", type=int, default=100000, help="repeated-task runs; 0 skips them"
+    )
     parser.add_argument("--fit-repeats", type=int, default=15, help="fits timed per case")
     parser.add_argument("--dim", type=int, default=2, help="task dimensions of the episode runs")
     parser.add_argument("--seed", type=int, default=0)
@@ -225,6 +253,15 @@ def main(argv: list[str] | None = None) -> None:
     print("\nDeferred neighbour lookup of 250 new episodes on a history of n, us per episode:")
     lookups = time_lookups(sizes, args.dim, 0)
     print("  " + "  ".join(f"n={n}: {us:.2f}" for n, us in zip(sizes, lookups, strict=True)))
+
+    if args.repeated_episodes > 0:
+        print(
+            f"\nALP-GMM, {args.repeated_episodes} episodes (sample + update, fits included), "
+            f"d = {args.dim}: wall seconds by the tasks reported"
+        )
+        for case in REPEATED_CASES:
+            wall = time_repeated(case, args.repeated_episodes, args.dim, args.seed)
+            print(f"  {case:<20}{wall:8.2f} s")
 
     print(f"\nPer fit of the 9 candidates (k = 2..10) on 250 rows, median of {args.fit_repeats}")
     print(f"{'d':<4}{'backend':<10}{'ms/fit':>9}   chosen k")

@@ -161,6 +161,54 @@ def test_history_exact_nearest_with_ties(
     )
 
 
+def repeated_tasks(kind: str, n: int, rng: np.random.Generator) -> np.ndarray:
+    """2-D tasks dominated by exact repeats (the case that once made lookups quadratic)."""
+    if kind == "one task":
+        return np.full((n, 2), 0.5)
+    corners = np.array([[0.0, 0.0], [1.0, 1.0], [0.0, 1.0], [1.0, 0.0], [0.5, 0.5]])
+    tasks = rng.random((n, 2))
+    if kind == "corners":  # repeated corners mixed with sampled tasks, corners equidistant
+        repeat = rng.random(n) < 0.7
+        tasks[repeat] = corners[rng.integers(0, len(corners), repeat.sum())]
+        return tasks
+    # Signed zeros (same distances as 0.0) and steps whose squares underflow to 0: ties that
+    # equal-value grouping alone does not see.
+    tasks = rng.integers(0, 3, (n, 2)) * 1e-170
+    tasks[rng.random((n, 2)) < 0.3] = -0.0
+    return tasks
+
+
+@pytest.mark.parametrize("kind", ["one task", "corners", "underflow"])
+@pytest.mark.parametrize("block", [2, 5, 64, 512])
+@pytest.mark.parametrize("ties", ["latest", "earliest"])
+def test_history_exact_nearest_on_repeated_tasks(kind: str, block: int, ties: str) -> None:
+    # Heavy ties inside one tree, across trees and between the trees and the newest block.
+    rng = np.random.default_rng(block)
+    tasks = repeated_tasks(kind, 1200, rng)
+    history = EpisodeHistory(2, block=block, ties=ties)
+    for task in tasks:
+        history.add(task, 0.0)
+        if rng.random() < 0.01:
+            history.resolve()
+    np.testing.assert_array_equal(history.nearest_indices(), brute_force_nearest(tasks, None, ties))
+
+
+def test_history_truncate_forgets_the_last_episodes() -> None:
+    rng = np.random.default_rng(5)
+    tasks = rng.integers(0, 3, (300, 2)) / 2.0
+    history = EpisodeHistory(2, block=8)
+    for task in tasks:
+        history.add(task, float(task.sum()))
+    history.resolve()
+    history.truncate(150)
+    assert history.n == 150 and history.n_pending == 0
+    for task in tasks[150:]:
+        history.add(task, float(task.sum()))
+    np.testing.assert_array_equal(history.nearest_indices(), brute_force_nearest(tasks))
+    with pytest.raises(ValueError, match="cannot truncate a history of 300 episodes to 301"):
+        history.truncate(301)
+
+
 def test_history_lookups_are_deferred_and_order_free() -> None:
     rng = np.random.default_rng(3)
     tasks, rewards = rng.random((700, 2)), rng.random(700)

@@ -7,6 +7,7 @@ A task is a point of a box ``[low, high]`` in ``d`` dimensions, in the units of 
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,7 +28,8 @@ class TaskSpace:
     ----------
     low, high:
         Lower and upper bounds, array-like of shape ``(d,)`` (a scalar means ``d = 1``).
-        They must be finite and ``low < high`` in every dimension.
+        They must be finite and ``low < high`` in every dimension, with a finite width
+        ``high - low`` (so tasks map to the unit cube and back without overflow).
     names:
         Optional names of the ``d`` parameters, used in error messages, plots and tables.
     """
@@ -55,6 +57,14 @@ class TaskSpace:
             raise ValueError(
                 f"TaskSpace needs low < high in every dimension; dimension {i} has "
                 f"low={float(low_arr[i])!r} >= high={float(high_arr[i])!r}"
+            )
+        with np.errstate(over="ignore"):
+            wide = np.flatnonzero(~np.isfinite(high_arr - low_arr))
+        if wide.size:
+            i = int(wide[0])
+            raise ValueError(
+                f"TaskSpace needs a finite width high - low in every dimension; dimension {i} "
+                f"has low={float(low_arr[i])!r}, high={float(high_arr[i])!r} (width overflows)"
             )
         if names is None:
             names_t = tuple(f"x{i}" for i in range(low_arr.size))
@@ -88,8 +98,10 @@ class TaskSpace:
         """Validate ``task`` and return it as a new float64 array of shape ``(d,)``.
 
         Raises ``ValueError`` naming the offending value, its dimension and the bounds when the task
-        has the wrong shape, is not finite, or lies outside the bounds (beyond a relative tolerance
-        of 1e-9 of the box width; values within it are clipped onto the bounds).
+        is not made of real numbers (strings, bools, complex numbers and ``None`` are refused, never
+        converted), has the wrong shape, is not finite, or lies outside the bounds (beyond a
+        relative tolerance of 1e-9 of the box width; values within it are clipped onto the
+        bounds).
         """
         # Fast path for the common case (a float64 task inside the box; NaN fails the comparisons).
         if (
@@ -100,12 +112,7 @@ class TaskSpace:
             and (task <= self.high).all()
         ):
             return task.copy()
-        try:
-            arr = np.array(task, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"{what} must be numeric with shape ({self.dim},), got {task!r}"
-            ) from exc
+        arr = self._as_float_array(task, what)
         if arr.ndim == 0 and self.dim == 1:
             arr = arr.reshape(1)
         if arr.shape != (self.dim,):
@@ -126,6 +133,28 @@ class TaskSpace:
             )
         np.clip(arr, self.low, self.high, out=arr)
         return arr
+
+    def _as_float_array(self, task: ArrayLike, what: str) -> np.ndarray:
+        """``task`` as a new float64 array, if it holds real numbers only: strings, bools,
+        complex numbers, ``None``, masked entries and other objects are refused, not converted."""
+        try:
+            if isinstance(task, np.ma.MaskedArray) and np.ma.is_masked(task):
+                raise TypeError("masked entries")
+            raw = np.asarray(task)
+            if raw.dtype.kind == "O" and not all(
+                isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+                for v in raw.ravel().tolist()
+            ):
+                raise TypeError("not all entries are real numbers")
+            if raw.dtype.kind not in "iufO":
+                raise TypeError(f"dtype {raw.dtype} is not a real number type")
+            return np.array(raw, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError) as exc:
+            shown = repr(task)
+            shown = shown if len(shown) <= 200 else shown[:200] + "..."
+            raise ValueError(
+                f"{what} must be numeric with shape ({self.dim},), got {shown}"
+            ) from exc
 
     def contains(self, task: ArrayLike) -> bool:
         """Whether ``task`` passes :meth:`check`."""
@@ -159,7 +188,7 @@ class TaskSpace:
     def from_dict(cls, data: dict[str, Any]) -> TaskSpace:
         try:
             return cls(data["low"], data["high"], names=data.get("names"))
-        except (KeyError, TypeError) as exc:
+        except (KeyError, TypeError, AttributeError, OverflowError) as exc:
             raise ValueError(f"not a TaskSpace description: {data!r}") from exc
 
     def __eq__(self, other: object) -> bool:

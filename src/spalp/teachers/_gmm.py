@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spalp.teachers._checks import mixture_problem
+
 __all__ = [
     "BACKENDS",
     "COVARIANCE_TYPES",
@@ -158,7 +160,10 @@ def fit_best_mixture(
 ) -> Mixture | None:
     """Fit a mixture for every ``k`` in ``ks`` to ``X`` (n, D) ; return the lowest-criterion one.
 
-    Candidates with more components than rows are skipped; ``None`` if no candidate could be fitted.
+    Candidates with more components than rows are skipped, and so are candidates whose fit is not
+    usable (non-finite parameters or log-likelihood, covariances that are not positive definite:
+    see :func:`spalp.teachers._checks.mixture_problem`; they are left out of ``scores`` too);
+    ``None`` if no candidate could be fitted. Never happens on data of moderate magnitude.
     """
     from threadpoolctl import threadpool_limits
 
@@ -179,6 +184,9 @@ def fit_best_mixture(
             fits = _fit_numpy(X, ks, seed, max_iter, tol, reg_covar)
         else:
             raise ValueError(f"unknown GMM backend {backend!r}; allowed: {', '.join(BACKENDS)}")
+    fits = [f for f in fits if mixture_problem(f[1], f[2], f[3], f[4], dim) is None]
+    if not fits:
+        return None
     scores = np.array(
         [(k, criterion_value(criterion, ll, n, k, dim, covariance_type)) for k, *_, ll in fits]
     )

@@ -51,6 +51,86 @@ def pairwise_sq_dist(queries: np.ndarray, points: np.ndarray) -> np.ndarray:
     return d2
 
 
+def rowwise_sq_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`exact_sq_dist` of row ``r`` of ``a`` to row ``r`` of ``b`` (both ``(m, d)``): the
+    same element-wise operations in the same order, so bit-identical values: shape ``(m,)``."""
+    diff = a[:, 0] - b[:, 0]
+    d2 = diff * diff
+    for k in range(1, a.shape[1]):
+        diff = a[:, k] - b[:, k]
+        d2 += diff * diff
+    return d2
+
+
+class _DistinctTree:
+    """A k-d tree over the *distinct* tasks of the episodes ``[lo, hi)``.
+
+    Equal tasks are at equal :func:`exact_sq_dist` from any query (``-0.0`` and ``0.0`` too), so a
+    group of duplicates is one point whose representative is the group's latest (or earliest, by
+    the tie rule) episode: repeated tasks cost nothing in the search.
+    """
+
+    def __init__(self, tasks: np.ndarray, lo: int, ties: str):
+        from scipy.spatial import cKDTree
+
+        m, d = tasks.shape
+        points = tasks + 0.0  # a contiguous copy, -0.0 turned into 0.0: equal values, equal bytes
+        keys = points.view(np.dtype((np.void, points.dtype.itemsize * d))).ravel()
+        if ties == "latest":
+            _, rev = np.unique(keys[::-1], return_index=True)
+            rep = m - 1 - rev
+        else:
+            _, rep = np.unique(keys, return_index=True)
+        self.lo, self.hi = lo, lo + m
+        self.rep = (lo + rep).astype(np.int64)
+        self.tree = cKDTree(points[rep])
+
+    def nearest(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per query: exact squared distance and representative episode of the tree's nearest
+        distinct point (by the tree's distance), and the tree's squared distance of the runner-up
+        (``inf`` if the tree holds one point)."""
+        dist, idx = self.tree.query(queries, k=2)
+        first = idx[:, 0]
+        d2 = rowwise_sq_dist(self.tree.data[first], queries)
+        return d2, self.rep[first], dist[:, 1] * dist[:, 1]
+
+    def within(self, x: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact squared distances and representatives of the distinct points within ``radius``
+        of ``x`` by the tree's distance."""
+        hits = np.asarray(self.tree.query_ball_point(x, radius), dtype=np.int64)
+        return exact_sq_dist(self.tree.data[hits], x), self.rep[hits]
+
+
+class _Tail:
+    """Exact brute force over the episodes ``[base, b)`` not yet in the forest, for the queries
+    ``base + offset + r`` (each one sees only the tail episodes before it).
+
+    Squared distances are finite (see :class:`EpisodeHistory`), so ``inf`` marks the episodes a
+    query may not see.
+    """
+
+    def __init__(self, queries: np.ndarray, points: np.ndarray, base: int, offset: int, ties: str):
+        nq, m = len(queries), len(points)
+        self.base, self.offset = base, offset
+        self.d2 = pairwise_sq_dist(queries, points)
+        self.d2[np.arange(m)[None, :] >= (offset + np.arange(nq))[:, None]] = np.inf
+        best = self.d2.min(axis=1)
+        # argmin returns the first minimum: of the reversed columns, the latest one.
+        if ties == "latest":
+            pick = m - 1 - np.argmin(self.d2[:, ::-1], axis=1)
+        else:
+            pick = np.argmin(self.d2, axis=1)
+        found = best < np.inf
+        #: (nq,) exact squared distance of the best tail episode (``inf`` if none) and its index.
+        self.best = best
+        self.pick = np.where(found, base + pick, -1)
+
+    def row(self, r: int) -> tuple[np.ndarray, np.ndarray]:
+        """Exact squared distances and indices of every tail episode query ``r`` may see."""
+        seen = self.offset + r
+        return self.d2[r, :seen], self.base + np.arange(seen)
+
+
 class EpisodeHistory:
     """Growable arrays of (task, reward, reward of the task's nearest earlier neighbour).
 
@@ -60,10 +140,16 @@ class EpisodeHistory:
     latest by default, the earliest with ``ties="earliest"``;
     with at most :data:`MIN_NEIGHBOURS` - 1 earlier episodes the episode is its own neighbour (ALP
     0). This is a function of the tasks alone, so the search structure is free: a forest of
-    scipy ``cKDTree`` over blocks of ``block`` points (binary-counter merging, so at most
-    ``log2(n / block) + 1`` trees and O(log n) amortised rebuild work per point) plus exact brute
-    force over the newest partial block. Tree answers that are within round-off of a tie are
-    re-checked with exact distances. With ``max_history`` the search is brute force over the window.
+    scipy ``cKDTree`` over the distinct tasks of blocks of ``block`` episodes (binary-counter
+    merging, so at most ``log2(n / block) + 1`` trees and O(log n) amortised rebuild work per
+    point), each distinct task standing for its latest (or earliest) episode in the block, plus
+    exact brute force over the newest partial block. Repeated tasks therefore cost no more than
+    distinct ones. Only where a tree's runner-up is within round-off of the best are the candidates
+    re-ranked one by one with exact distances (equidistant *distinct* tasks: rare). With
+    ``max_history`` the search is brute force over the window.
+
+    Squared distances must be finite (coordinates within about 1e150): the teachers work in the
+    unit cube, or in raw task units bounded by ``ALPGMM``.
     """
 
     def __init__(
@@ -87,8 +173,8 @@ class EpisodeHistory:
         self._tasks = np.empty((1024, dim))
         self._rewards = np.empty(1024)
         self._nn_rewards = np.empty(1024)
-        # Trees (lo, hi, tree) over consecutive index ranges covering [0, hi of the last).
-        self._forest: list[tuple[int, int, object]] = []
+        # Trees over consecutive index ranges covering [0, hi of the last).
+        self._forest: list[_DistinctTree] = []
 
     # ------------------------------------------------------------------ storage
     @property
@@ -130,6 +216,14 @@ class EpisodeHistory:
         self._tasks[self.n] = task
         self._rewards[self.n] = reward
         self.n += 1
+
+    def truncate(self, n: int) -> None:
+        """Forget the episodes from ``n`` on (the last ones added); used to undo a failed update."""
+        if not 0 <= n <= self.n:
+            raise ValueError(f"cannot truncate a history of {self.n} episodes to {n}")
+        self.n = n
+        self._resolved = min(self._resolved, n)
+        self._forest = [t for t in self._forest if t.hi <= n]
 
     # ------------------------------------------------------------------ search
     def resolve(self) -> None:
@@ -183,65 +277,67 @@ class EpisodeHistory:
         keep = 0
         while (
             keep < min(len(wanted), len(self._forest))
-            and self._forest[keep][:2] == wanted[keep]
+            and (self._forest[keep].lo, self._forest[keep].hi) == wanted[keep]
         ):
             keep += 1
         if keep == len(wanted) == len(self._forest):
             return
-        from scipy.spatial import cKDTree
-
         self._forest = self._forest[:keep] + [
-            (lo, hi_, cKDTree(self._tasks[lo:hi_].copy())) for lo, hi_ in wanted[keep:]
+            _DistinctTree(self._tasks[lo:hi_], lo, self.ties) for lo, hi_ in wanted[keep:]
         ]
 
     def _nearest_forest(self, a: int, b: int, base: int) -> np.ndarray:
         """Neighbours of episodes ``[a, b)`` among all earlier ones, the forest covering
-        ``[0, base)`` and brute force the rest (``base <= a < b <= base + block``)."""
+        ``[0, base)`` and exact brute force the rest (``base <= a < b <= base + block``).
+
+        Per query, each tree offers its nearest distinct point (exact distance computed here) and
+        the tree distance of its runner-up; the tail offers its exact best. Where no runner-up is
+        within round-off of the overall best, the best is exact and its only holders are those
+        candidates, so the tie rule picks among them directly; other rows are re-ranked exactly.
+        """
         out = np.full(b - a, -1, dtype=np.int64)
         first = max(a, MIN_NEIGHBOURS)
         if first >= b:
             return out
         queries = self._tasks[first:b]
-        nq = b - first
-        cand_d2, cand_idx = [], []
-        for lo, _, tree in self._forest:  # every tree holds >= block >= 2 points: k=2 is defined
-            dist, idx = tree.query(queries, k=2)
-            cand_d2.append(dist * dist)
-            cand_idx.append(idx + lo)
-        # Brute force over [base, i) for query i: a (queries x points) matrix, later points masked.
-        d2 = pairwise_sq_dist(queries, self._tasks[base:b])
-        # Query first + r may only see the columns before first - base + r.
-        d2[np.arange(b - base)[None, :] >= (first - base + np.arange(nq))[:, None]] = np.inf
-        near = np.argmin(d2, axis=1)
-        rows = np.arange(nq)
-        near_d2 = d2[rows, near]
-        d2[rows, near] = np.inf
-        cand_d2 += [near_d2[:, None], d2.min(axis=1)[:, None]]
-        d2[rows, near] = near_d2
-        # The runner-up's index is never needed: a row whose runner-up is that close is re-ranked.
-        cand_idx += [(near + base)[:, None], np.full((nq, 1), -1, dtype=np.int64)]
-        all_d2 = np.concatenate(cand_d2, axis=1)
-        all_idx = np.concatenate(cand_idx, axis=1)
-        order = np.argsort(all_d2, axis=1, kind="stable")[:, :2]
-        best_d2 = np.take_along_axis(all_d2, order[:, :1], axis=1)[:, 0]
-        second = np.take_along_axis(all_d2, order[:, 1:2], axis=1)[:, 0]
-        out[first - a :] = np.take_along_axis(all_idx, order[:, :1], axis=1)[:, 0]
-        unclear = np.flatnonzero(second <= best_d2 * (1.0 + _TIE_RTOL) + _TIE_ATOL)
-        for r in unclear:
-            out[first - a + r] = self._nearest_exact(first + r, base, float(best_d2[r]), d2[r])
+        tail = _Tail(queries, self._tasks[base:b], base, first - base, self.ties)
+        cand_d2, cand_idx, runner_up = [tail.best], [tail.pick], []
+        for tree in self._forest:
+            d2, rep, second = tree.nearest(queries)
+            cand_d2.append(d2)
+            cand_idx.append(rep)
+            runner_up.append(second)
+        all_d2, all_idx = np.stack(cand_d2), np.stack(cand_idx)
+        best = all_d2.min(axis=0)
+        holds = (all_d2 == best) & (all_idx >= 0)
+        if self.ties == "latest":
+            out[first - a :] = np.where(holds, all_idx, -1).max(axis=0)
+        else:
+            out[first - a :] = np.where(holds, all_idx, np.iinfo(np.int64).max).min(axis=0)
+        if runner_up:
+            # Other points of a tree are at least as far as its runner-up by the tree's own
+            # (rounded) distance: only where that is clear of the best is the answer settled.
+            limit = best * (1.0 + _TIE_RTOL) + _TIE_ATOL
+            unclear = np.flatnonzero((np.stack(runner_up) <= limit).any(axis=0))
+            for r in unclear:
+                out[first - a + r] = self._nearest_exact(first + r, float(best[r]), tail, r)
         return out
 
-    def _nearest_exact(self, i: int, base: int, best_d2: float, tail_d2: np.ndarray) -> int:
+    def _nearest_exact(self, i: int, best_d2: float, tail: _Tail, row: int) -> int:
         """Episode ``i``'s neighbour among all candidates within round-off of ``best_d2``, ranked
         by exact distance, then by the tie rule."""
         radius2 = best_d2 * (1.0 + 4 * _TIE_RTOL) + 4 * _TIE_ATOL
         x = self._tasks[i]
-        cands = [base + np.flatnonzero(tail_d2 <= radius2)]
-        for lo, _, tree in self._forest:
-            hits = tree.query_ball_point(x, np.sqrt(radius2) * (1.0 + _TIE_RTOL))
-            cands.append(lo + np.asarray(hits, dtype=np.int64))
-        idx = np.concatenate(cands)
-        d2 = exact_sq_dist(self._tasks[idx], x)
+        d2_parts, idx_parts = [], []
+        for tree in self._forest:
+            d2, idx = tree.within(x, np.sqrt(radius2) * (1.0 + _TIE_RTOL))
+            d2_parts.append(d2)
+            idx_parts.append(idx)
+        d2, idx = tail.row(row)
+        d2_parts.append(d2)
+        idx_parts.append(idx)
+        d2 = np.concatenate(d2_parts)
+        idx = np.concatenate(idx_parts)
         tied = idx[d2 == d2.min()]
         return int(tied.max() if self.ties == "latest" else tied.min())
 

@@ -11,20 +11,29 @@ Read top to bottom: :meth:`ALPGMM._sample_unit`, :meth:`ALPGMM._update`, :meth:`
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
 import numpy as np
 
 from spalp.tasks import TaskSpace
+from spalp.teachers._checks import get_bool, get_float_array, get_int, get_real, mixture_problem
 from spalp.teachers._gmm import BACKENDS, COVARIANCE_TYPES, CRITERIA, Mixture, fit_best_mixture
-from spalp.teachers._history import TIE_RULES, EpisodeHistory
+from spalp.teachers._history import MIN_NEIGHBOURS, TIE_RULES, EpisodeHistory
 from spalp.teachers.base import Teacher
 from spalp.teachers.registry import register
 
 __all__ = ["ALPGMM"]
 
 _OUT_OF_RANGE = ("clip", "error")
+#: The ALP column of a fit is scaled by a power of two when its largest value exceeds
+#: ``2**ALP_FIT_EXPONENT`` (only ever without a ``reward_range``), so that the EM stays finite.
+ALP_FIT_EXPONENT = 64
+#: With ``normalize_tasks=False`` the task bounds must lie within +-this: squared distances and the
+#: mixture's second moments of raw task units must stay finite.
+RAW_TASK_LIMIT = 1e100
+_GMM_KEYS = ("gmm_weights", "gmm_means", "gmm_covariances", "gmm_scores")
 
 
 def _positive_int(name: str, value: Any) -> int:
@@ -60,6 +69,15 @@ class ALPGMM(Teacher):
     out_of_range: with a ``reward_range``, ``"clip"`` (one warning) or ``"error"`` for rewards
         outside it.
     seed: seed of every random draw.
+
+    Hostile inputs: any finite reward is accepted. ALPs too large for a float (rewards near
+    +-1.8e308 without a ``reward_range``) are computed halved, and a fit window whose largest ALP
+    exceeds ``2**64`` is fitted with its ALP column scaled by a power of two (the mixture's ALP
+    column is then in those units; the choice of component only uses ratios). A fit that yields
+    no usable mixture (no candidate with finite parameters and positive definite covariances)
+    is recorded with ``k = 0`` and ``criterion = nan`` and the teacher keeps its previous mixture
+    (uniform tasks before the first usable one), with a ``RuntimeWarning``. An ``update`` that
+    raises leaves the teacher exactly as it was.
     """
 
     _param_names = (
@@ -149,6 +167,12 @@ class ALPGMM(Teacher):
             None if max_history is None else _positive_int("max_history", max_history)
         )
         self.normalize_tasks = bool(normalize_tasks)
+        reach = float(np.max(np.abs(np.concatenate([task_space.low, task_space.high]))))
+        if not self.normalize_tasks and reach > RAW_TASK_LIMIT:
+            raise ValueError(
+                f"normalize_tasks=False needs task bounds within +-{RAW_TASK_LIMIT:g} (squared "
+                f"distances must stay finite), got {task_space!r}; use normalize_tasks=True"
+            )
         if reward_range is not None:
             try:
                 lo, hi = (float(v) for v in reward_range)
@@ -156,8 +180,11 @@ class ALPGMM(Teacher):
                 raise ValueError(
                     f"reward_range must be a pair (low, high), got {reward_range!r}"
                 ) from exc
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-                raise ValueError(f"reward_range needs finite low < high, got {reward_range!r}")
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi and np.isfinite(hi - lo)):
+                raise ValueError(
+                    f"reward_range needs finite low < high with a finite width high - low, "
+                    f"got {reward_range!r}"
+                )
             reward_range = (lo, hi)
         self.reward_range = reward_range
         self._warned_clip = False
@@ -217,8 +244,11 @@ class ALPGMM(Teacher):
         alp = np.maximum(self.gmm_.means[:, -1], 0.0)
         if not alp.sum() > 0:  # no progress anywhere: choose components uniformly
             alp = np.ones_like(alp)
+        cum = np.cumsum(alp)
+        if not np.isfinite(cum[-1]):  # mean ALPs near the float limit: only their ratios matter
+            cum = np.cumsum(alp / alp.max())
         chols = np.stack([_safe_cholesky(c[:d, :d]) for c in self.gmm_.covariances])
-        self._sampler = (np.cumsum(alp), self.gmm_.means[:, :d].copy(), chols)
+        self._sampler = (cum, self.gmm_.means[:, :d].copy(), chols)
 
     # ------------------------------------------------------------------ learning
     def _normalize_reward(self, reward: float) -> float:
@@ -239,12 +269,30 @@ class ALPGMM(Teacher):
         return min(max((reward - lo) / (hi - lo), 0.0), 1.0)
 
     def _update(self, unit_task: np.ndarray, reward: float, info: dict[str, Any]) -> None:
+        warned = self._warned_clip
         r = self._normalize_reward(reward)
         work = unit_task if self.normalize_tasks else self.task_space.from_unit(unit_task)
-        self.history_.add(work, r)
-        n = self.history_.n
-        if n >= self.first_fit_at and (n - self.first_fit_at) % self.fit_rate == 0:
+        n = self.history_.n + 1
+        if n < self.first_fit_at or (n - self.first_fit_at) % self.fit_rate != 0:
+            try:
+                self.history_.add(work, r)
+            except BaseException:
+                self._warned_clip = warned
+                raise
+            return
+        # A fit episode: should anything raise, undo the whole episode.
+        saved = dict(self.__dict__, _warned_clip=warned)
+        rng_state, n_fits = self.rng_.bit_generator.state, len(self.fits_)
+        try:
+            self.history_.add(work, r)
             self._fit()
+        except BaseException:
+            self.history_.truncate(n - 1)
+            del self.fits_[n_fits:]
+            self.__dict__.clear()
+            self.__dict__.update(saved)
+            self.rng_.bit_generator.state = rng_state
+            raise
 
     def window_alps(self) -> np.ndarray:
         """ALPs of the last ``fit_rate`` episodes, shape ``(min(n, fit_rate),)``."""
@@ -263,29 +311,69 @@ class ALPGMM(Teacher):
         n = self.history_.n
         w = slice(max(0, n - self.fit_rate), n)
         alps = self.window_alps()
-        X = np.column_stack([self.history_.tasks[w], alps])
+        column = self._fit_column(alps, w)
         fit_seed = int(self.rng_.integers(2**31 - 1))
-        self.gmm_ = fit_best_mixture(
-            X,
-            self.ks,
-            seed=fit_seed,
-            criterion=self.criterion,
-            backend=self.gmm_backend,
-            covariance_type=self.covariance_type,
-            n_init=self.n_init,
-            max_iter=self.max_iter,
-            tol=self.tol,
-            reg_covar=self.reg_covar,
-        )
-        self._build_sampler()
-        self.fits_.append(self._fit_record(alps))
+        mixture = None
+        if column is not None:
+            mixture = self._fit_mixture(np.column_stack([self.history_.tasks[w], column]), fit_seed)
+        if mixture is not None:  # otherwise the previous mixture (if any) stays in force
+            self.gmm_ = mixture
+            self._build_sampler()
+        self.fits_.append(self._fit_record(alps, mixture))
 
-    def _fit_record(self, alps: np.ndarray) -> dict[str, float]:
+    def _fit_column(self, alps: np.ndarray, w: slice) -> np.ndarray | None:
+        """The ALP column of the fit rows: ``alps`` itself unless it overflowed or exceeds
+        ``2**ALP_FIT_EXPONENT``; then the ALPs scaled by a power of two (``None``: not finite)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            if not np.isfinite(alps).all():
+                # |r - r_nn| overflowed: |r/2 - r_nn/2| cannot (halving is exact but for
+                # subnormals). SPALP's ALPs are at most 1 and never come here.
+                alps = self._alp(self.history_.rewards[w] * 0.5, self.history_.nn_rewards[w] * 0.5)
+                if not np.isfinite(alps).all():
+                    return None
+        top = float(alps.max()) if alps.size else 0.0
+        if top <= 2.0**ALP_FIT_EXPONENT:
+            return alps
+        return np.ldexp(alps, ALP_FIT_EXPONENT - math.frexp(top)[1])
+
+    def _fit_mixture(self, X: np.ndarray, seed: int) -> Mixture | None:
+        """The best candidate mixture for the fit rows ``X``, or ``None`` (with a warning when the
+        EM failed numerically) if no candidate is usable."""
+        ks = range(self.k_range[0], min(self.k_range[1], len(X)) + 1)
+        try:
+            mixture = fit_best_mixture(
+                X,
+                ks,
+                seed=seed,
+                criterion=self.criterion,
+                backend=self.gmm_backend,
+                covariance_type=self.covariance_type,
+                n_init=self.n_init,
+                max_iter=self.max_iter,
+                tol=self.tol,
+                reg_covar=self.reg_covar,
+            )
+        except (ValueError, ArithmeticError) as exc:
+            mixture, reason = None, f"{type(exc).__name__}: {exc}"
+        else:
+            reason = "no candidate has finite parameters and positive definite covariances"
+        if mixture is None and len(ks):
+            warnings.warn(
+                f"a mixture fit failed ({reason}); the teacher keeps its previous mixture "
+                "(uniform tasks before the first) and records the fit with k = 0",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        return mixture
+
+    def _fit_record(self, alps: np.ndarray, mixture: Mixture | None) -> dict[str, float]:
+        with np.errstate(over="ignore"):
+            mean_alp = float(alps.mean()) if alps.size else 0.0
         return {
             "episode": float(self.history_.n),
-            "k": float(self.gmm_.k if self.gmm_ is not None else 0),
-            "mean_alp": float(alps.mean()) if alps.size else 0.0,
-            "criterion": float(self.gmm_.scores[:, 1].min()) if self.gmm_ is not None else np.nan,
+            "k": float(mixture.k if mixture is not None else 0),
+            "mean_alp": mean_alp,
+            "criterion": float(mixture.scores[:, 1].min()) if mixture is not None else np.nan,
         }
 
     def metrics(self) -> dict[str, float]:
@@ -297,9 +385,15 @@ class ALPGMM(Teacher):
             k=float(last.get("k", 0.0)),
             mean_alp=float(last.get("mean_alp", 0.0)),
             random_share=self.n_random_samples_ / n_samples if n_samples else 1.0,
-            mean_reward=float(self.window_rewards().mean()) if self.history_.n else 0.0,
+            mean_reward=self._mean_reward(),
         )
         return out
+
+    def _mean_reward(self) -> float:
+        if not self.history_.n:
+            return 0.0
+        with np.errstate(over="ignore"):  # rewards near the float limit: +-inf is the honest mean
+            return float(self.window_rewards().mean())
 
     def window_rewards(self) -> np.ndarray:
         """Rewards (as the teacher sees them) of the last ``fit_rate`` episodes."""
@@ -317,23 +411,78 @@ class ALPGMM(Teacher):
         }
 
     def _set_scalars(self, s: dict[str, Any]) -> None:
-        self.n_random_samples_ = int(s["n_random_samples"])
-        self.n_gmm_samples_ = int(s["n_gmm_samples"])
-        self._warned_clip = bool(s.get("warned_clip", False))
-        if s["has_gmm"]:
-            a = self._pending_gmm_arrays
-            self.gmm_ = Mixture(
-                weights=a["gmm_weights"],
-                means=a["gmm_means"],
-                covariances=a["gmm_covariances"],
-                criterion=str(s["gmm_criterion"]),
-                scores=a["gmm_scores"],
-                log_likelihood=float(s["gmm_log_likelihood"]),
-            )
-        else:
-            self.gmm_ = None
-        self._build_sampler()
+        self.n_random_samples_ = get_int(s, "n_random_samples", where="scalar")
+        self.n_gmm_samples_ = get_int(s, "n_gmm_samples", where="scalar")
+        self._warned_clip = get_bool(s, "warned_clip", where="scalar", default=False)
+        has_gmm = get_bool(s, "has_gmm", where="scalar")
+        pending = self._pending_gmm_arrays
         del self._pending_gmm_arrays
+        if has_gmm != bool(pending) or (pending and len(pending) != len(_GMM_KEYS)):
+            raise ValueError(
+                f"scalar 'has_gmm' is {has_gmm} but the state holds the mixture arrays "
+                f"{sorted(pending)} (expected {'all of ' if has_gmm else 'none of '}"
+                f"{list(_GMM_KEYS)})"
+            )
+        self.gmm_ = self._restore_mixture(s, pending) if has_gmm else None
+        self._build_sampler()
+
+    def _restore_mixture(self, s: dict[str, Any], arrays: dict[str, np.ndarray]) -> Mixture:
+        """The saved mixture, checked to be one this teacher could have fitted."""
+        dim = self.task_space.dim + 1
+        weights = get_float_array(arrays, "gmm_weights", (None,))
+        k = len(weights)
+        means = get_float_array(arrays, "gmm_means", (k, dim))
+        covariances = get_float_array(arrays, "gmm_covariances", (k, dim, dim))
+        scores = get_float_array(arrays, "gmm_scores", (None, 2), finite=False)
+        if s.get("gmm_criterion") != self.criterion:
+            raise ValueError(
+                f"scalar 'gmm_criterion' is {s.get('gmm_criterion')!r}, this teacher selects "
+                f"mixtures by {self.criterion!r}"
+            )
+        log_likelihood = get_real(s, "gmm_log_likelihood", where="scalar")
+        problem = mixture_problem(weights, means, covariances, log_likelihood, dim)
+        if problem is not None:
+            raise ValueError(f"the saved mixture (arrays 'gmm_*') is unusable: {problem}")
+        if k not in self.ks:
+            raise ValueError(f"array 'gmm_weights' has k = {k} components, outside k_range")
+        self._check_mixture_tasks(means, covariances)
+        self._check_scores(scores, k)
+        return Mixture(
+            weights=weights,
+            means=means,
+            covariances=covariances,
+            criterion=self.criterion,
+            scores=scores,
+            log_likelihood=log_likelihood,
+        )
+
+    def _check_mixture_tasks(self, means: np.ndarray, covariances: np.ndarray) -> None:
+        """Fitted task means and variances are bounded by the working box (whatever the EM did);
+        a saved mixture beyond that is damage (and could overflow the sampler)."""
+        d = self.task_space.dim
+        reach = float(max(np.abs(self._work_low).max(), np.abs(self._work_high).max()))
+        if np.abs(means[:, :d]).max() > 2.0 * reach:
+            raise ValueError(f"array 'gmm_means' has task means beyond +-{2.0 * reach!r}")
+        variances = np.diagonal(covariances, axis1=1, axis2=2)[:, :d]
+        if variances.max() > 16.0 * reach * reach + self.reg_covar:
+            raise ValueError(
+                "array 'gmm_covariances' has task variances larger than the task box allows"
+            )
+
+    def _check_scores(self, scores: np.ndarray, k: int) -> None:
+        """``(k, criterion)`` rows of distinct candidates, the lowest criterion being ``k``'s."""
+        ks, values = scores[:, 0], scores[:, 1]
+        if not len(scores):
+            raise ValueError("array 'gmm_scores' is empty")
+        if not all(float(c).is_integer() and int(c) in self.ks for c in ks):
+            raise ValueError(f"array 'gmm_scores' names candidates {ks.tolist()} outside k_range")
+        if len(set(ks.tolist())) != len(ks) or np.isnan(values).any():
+            raise ValueError("array 'gmm_scores' repeats a candidate or has a NaN criterion")
+        if ks[int(np.argmin(values))] != k:
+            raise ValueError(
+                f"array 'gmm_scores' selects k = {ks[int(np.argmin(values))]:g}, the saved "
+                f"mixture has k = {k}"
+            )
 
     _FIT_KEYS = ("episode", "k", "mean_alp", "criterion")
 
@@ -352,17 +501,93 @@ class ALPGMM(Teacher):
 
     def _set_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         self._reset_state()
-        self.history_.set_arrays(arrays["tasks"], arrays["rewards"], arrays["nn_rewards"])
+        extra = sorted(set(arrays) - {"tasks", "rewards", "nn_rewards", "fits", *_GMM_KEYS})
+        if extra:
+            raise ValueError(f"unexpected arrays {extra} for a {type(self).__name__}")
+        tasks = get_float_array(arrays, "tasks", (None, self.task_space.dim))
+        rewards = get_float_array(arrays, "rewards", (None,))
+        nn_rewards = get_float_array(arrays, "nn_rewards", (None,))
+        self.history_.set_arrays(tasks, rewards, nn_rewards)
+        self._check_history(tasks, rewards, nn_rewards)
         keys = self._FIT_KEYS
-        fits = np.asarray(arrays["fits"], dtype=np.float64)
-        if fits.ndim != 2 or fits.shape[1] != len(keys):
-            raise ValueError(f"fit record has shape {fits.shape}, expected (n, {len(keys)})")
+        fits = get_float_array(arrays, "fits", (None, len(keys)), finite=False)
         self.fits_ = [dict(zip(keys, map(float, row), strict=True)) for row in fits]
-        self._pending_gmm_arrays = {
-            k: np.asarray(arrays[k], dtype=np.float64)
-            for k in ("gmm_weights", "gmm_means", "gmm_covariances", "gmm_scores")
-            if k in arrays
-        }
+        self._pending_gmm_arrays = {k: arrays[k] for k in _GMM_KEYS if k in arrays}
+
+    def _check_history(self, tasks: np.ndarray, rewards: np.ndarray, nn: np.ndarray) -> None:
+        """Tasks inside the working box, rewards in [0, 1] with a reward range, and neighbour
+        rewards that are rewards of the history (own reward for the first episodes)."""
+        outside = (tasks < self._work_low) | (tasks > self._work_high)
+        if outside.any():
+            i, j = (int(v) for v in np.argwhere(outside)[0])
+            box = "unit cube" if self.normalize_tasks else "task bounds"
+            raise ValueError(
+                f"array 'tasks': episode {i} has coordinate {j} = {tasks[i, j]!r}, outside the "
+                f"{box} [{self._work_low[j]!r}, {self._work_high[j]!r}]"
+            )
+        if self.reward_range is not None:
+            for name, values in (("rewards", rewards), ("nn_rewards", nn)):
+                if ((values < 0.0) | (values > 1.0)).any():
+                    raise ValueError(
+                        f"array {name!r} must hold normalised rewards in [0, 1] (the teacher has "
+                        f"a reward_range), got values from {values.min()!r} to {values.max()!r}"
+                    )
+        first = min(len(rewards), MIN_NEIGHBOURS)
+        if (nn[:first] != rewards[:first]).any() or not np.isin(nn, rewards).all():
+            raise ValueError(
+                "array 'nn_rewards' does not match 'rewards' (the first episodes must be their "
+                "own neighbours, every value must be the reward of an episode)"
+            )
+
+    def _check_state(self) -> None:
+        n = self.history_.n
+        if self.n_episodes_ != n:
+            raise ValueError(f"'n_episodes' is {self.n_episodes_}, the history holds {n} episodes")
+        if self.n_gmm_samples_ and self.gmm_ is None:
+            raise ValueError(
+                f"scalar 'n_gmm_samples' is {self.n_gmm_samples_} but there is no mixture"
+            )
+        fits = np.array([[f[key] for key in self._FIT_KEYS] for f in self.fits_])
+        fits = fits.reshape(len(self.fits_), len(self._FIT_KEYS))
+        self._check_fit_schedule(fits[:, 0], n)
+        self._check_fit_columns(fits)
+
+    def _check_fit_schedule(self, episodes: np.ndarray, n: int) -> None:
+        """One fit record per fit episode ``first_fit_at + j * fit_rate <= n``, in order."""
+        first = self.first_fit_at
+        count = 0 if n < first else (n - first) // self.fit_rate + 1
+        expected = [first + self.fit_rate * j for j in range(count)]  # ints: no overflow
+        if episodes.tolist() != expected:
+            raise ValueError(
+                f"array 'fits' has {len(episodes)} records at episodes {episodes[:5].tolist()}..., "
+                f"a history of {n} episodes has {count} fits at episodes {expected[:5]}..."
+            )
+
+    def _check_fit_columns(self, fits: np.ndarray) -> None:
+        """k (0 for fits with no usable mixture, whose criterion is NaN), mean ALP, and the
+        agreement of the last fit that gave a mixture with the saved mixture."""
+        ks, mean_alp, criterion = fits[:, 1], fits[:, 2], fits[:, 3]
+        windows = np.minimum(fits[:, 0], self.fit_rate)
+        ok_k = (ks == 0) | ((ks >= self.k_range[0]) & (ks <= np.minimum(self.k_range[1], windows)))
+        if not (ok_k & (ks == np.round(ks))).all():
+            raise ValueError(f"array 'fits' has numbers of components {ks.tolist()} out of range")
+        if not (mean_alp >= 0).all():
+            raise ValueError("array 'fits' has a negative or NaN mean ALP")
+        if (np.isnan(criterion) != (ks == 0)).any():
+            raise ValueError("array 'fits' has a NaN criterion exactly where k > 0")
+        made = np.flatnonzero(ks > 0)
+        if (self.gmm_ is None) != (made.size == 0):
+            raise ValueError(
+                f"array 'fits' records {made.size} fits with a mixture, the state "
+                f"{'has no' if self.gmm_ is None else 'has a'} mixture"
+            )
+        if self.gmm_ is not None:
+            last = fits[made[-1]]
+            if last[1] != self.gmm_.k or last[3] != float(self.gmm_.scores[:, 1].min()):
+                raise ValueError(
+                    f"the last fit record with a mixture (k = {last[1]:g}, criterion "
+                    f"{last[3]!r}) does not describe the saved mixture (k = {self.gmm_.k})"
+                )
 
 
 def _safe_cholesky(cov: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike
 
 from spalp._atomic import atomic_write_bytes
 from spalp.tasks import TaskSpace
+from spalp.teachers._checks import get_int
 
 __all__ = ["STATE_FORMAT_VERSION", "Teacher", "TeacherStateError", "check_reward"]
 
@@ -31,6 +32,14 @@ __all__ = ["STATE_FORMAT_VERSION", "Teacher", "TeacherStateError", "check_reward
 #: 2: neighbours follow the `nn_ties` rule (version 1 histories used another tie order).
 STATE_FORMAT_VERSION = 2
 _META_KEY = "__meta__"
+# Limits on what a state file may hold: deeper metadata, bigger members or other dtypes are damage.
+_MAX_META_DEPTH = 32
+_MAX_MEMBER_BYTES = 1 << 32
+_ARRAY_KINDS = "biuf"
+# Values float() would turn into a reward that the caller did not mean.
+_NOT_REWARDS = (str, bytes, bool, np.bool_)
+# What a malformed (but decoded) state can make the restoring code raise.
+_MALFORMED = (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError)
 
 
 class TeacherStateError(ValueError):
@@ -38,11 +47,19 @@ class TeacherStateError(ValueError):
 
 
 def check_reward(reward: Any) -> float:
-    """Return ``reward`` as a float, or raise ``ValueError`` if it is not a finite real number."""
-    try:
-        value = float(reward)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"reward must be a finite real number, got {reward!r}") from exc
+    """Return ``reward`` as a float, or raise ``ValueError`` if it is not a finite real number.
+
+    Strings, bools and arrays of one or more dimensions are refused, not converted.
+    """
+    if type(reward) is float:  # the common case, first
+        value = reward
+    elif isinstance(reward, _NOT_REWARDS) or (isinstance(reward, np.ndarray) and reward.ndim > 0):
+        raise ValueError(f"reward must be a finite real number, got {reward!r}")
+    else:
+        try:
+            value = float(reward)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"reward must be a finite real number, got {reward!r}") from exc
     if not math.isfinite(value):
         raise ValueError(f"reward must be finite, got {value!r}")
     return value
@@ -108,7 +125,13 @@ class Teacher(ABC):
     # ------------------------------------------------------------------ public API
     def sample(self) -> np.ndarray:
         """The next task: float64 array of shape ``(d,)`` in task units, inside the bounds."""
-        return self.task_space.from_unit(self._sample_unit())
+        task = self.task_space.from_unit(self._sample_unit())
+        if not all(map(math.isfinite, task.tolist())):  # from_unit clips the rest into the bounds
+            raise RuntimeError(
+                f"{type(self).__name__} drew the non-finite task {task!r}: a bug in its "
+                "_sample_unit, please report it"
+            )
+        return task
 
     def update(self, task: ArrayLike, reward: float, **info: Any) -> None:
         """Report that an episode on ``task`` (task units, shape ``(d,)``) returned ``reward``.
@@ -150,8 +173,14 @@ class Teacher(ABC):
     def _get_arrays(self) -> dict[str, np.ndarray]:
         return {}
 
-    def _set_arrays(self, arrays: dict[str, np.ndarray]) -> None:  # noqa: B027 - optional hook
-        pass
+    def _set_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Restore (and validate) the arrays of :meth:`_get_arrays`; raise ``ValueError``."""
+        if arrays:
+            raise ValueError(f"unexpected arrays {sorted(arrays)} for a {type(self).__name__}")
+
+    def _check_state(self) -> None:  # noqa: B027 - optional hook
+        """Cross-check a just restored state (arrays, scalars, ``n_episodes_``); raise
+        ``ValueError`` naming the inconsistent fields."""
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
@@ -179,13 +208,9 @@ class Teacher(ABC):
         Raises :class:`TeacherStateError` if the state is of another version, another teacher class,
         another task space or other constructor parameters, or is incomplete.
         """
-        try:
-            meta = _unjsonable(state["meta"])
-            arrays = dict(state["arrays"])
-            version = meta["format_version"]
-        except (KeyError, TypeError) as exc:
-            raise TeacherStateError(f"not a teacher state: missing {exc}") from exc
-        if version != STATE_FORMAT_VERSION:
+        meta, arrays = _split_state(state)
+        version = meta.get("format_version")
+        if isinstance(version, bool) or version != STATE_FORMAT_VERSION:
             raise TeacherStateError(
                 f"teacher state format version {version!r} is not supported (this spalp reads "
                 f"version {STATE_FORMAT_VERSION})"
@@ -197,7 +222,7 @@ class Teacher(ABC):
             )
         try:
             space = TaskSpace.from_dict(meta["task_space"])
-        except (KeyError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise TeacherStateError(f"state has a malformed task space: {exc}") from exc
         if space != self.task_space:
             raise TeacherStateError(
@@ -209,19 +234,32 @@ class Teacher(ABC):
                 f"state was saved with parameters {meta.get('params')!r}, "
                 f"this teacher has {params!r}"
             )
-        backup = self.state_dict() if self.n_episodes_ else None
+        saved = dict(self.__dict__)  # the hooks replace attributes, they never mutate them
         try:
-            rng = np.random.default_rng()
-            rng.bit_generator.state = meta["rng"]
-            self._set_arrays(arrays)
-            self._set_scalars(meta["scalars"])
-            self.n_episodes_ = int(meta["n_episodes"])
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+            self._restore(meta, arrays)
+        except BaseException as exc:
             # Leave the teacher as it was, not half-loaded.
-            if backup is not None:
-                self._set_arrays(backup["arrays"])
-                self._set_scalars(_unjsonable(backup["meta"])["scalars"])
-            raise TeacherStateError(f"teacher state is incomplete or malformed: {exc!r}") from exc
+            self.__dict__.clear()
+            self.__dict__.update(saved)
+            if not isinstance(exc, _MALFORMED):
+                raise
+            detail = f"missing {exc}" if isinstance(exc, KeyError) else str(exc)
+            raise TeacherStateError(f"teacher state is incomplete or malformed: {detail}") from exc
+
+    def _restore(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Set the generator, arrays, scalars and episode count of ``meta`` / ``arrays`` and check
+        them (raises one of ``_MALFORMED``)."""
+        rng_state = meta["rng"]
+        if not isinstance(rng_state, dict) or rng_state.get("bit_generator") != "PCG64":
+            raise ValueError(f"'rng' must be the state of a PCG64 generator, got {rng_state!r}")
+        rng = np.random.default_rng()
+        rng.bit_generator.state = rng_state
+        if not isinstance(meta["scalars"], dict):
+            raise ValueError(f"'scalars' must be a JSON object, got {meta['scalars']!r}")
+        self._set_arrays(arrays)
+        self._set_scalars(meta["scalars"])
+        self.n_episodes_ = get_int(meta, "n_episodes")
+        self._check_state()
         self.rng_ = rng
 
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -240,60 +278,186 @@ class Teacher(ABC):
 
     @staticmethod
     def read_state(path: str | os.PathLike[str]) -> dict[str, Any]:
-        """Read a state file written by :meth:`save` (no pickle); raises TeacherStateError."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no teacher state file at {path}")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
-            raise TeacherStateError(
-                f"teacher state file {path} is corrupt or truncated: {exc}"
-            ) from exc
-        # np.load hands back raw bytes for zip members that are not .npy arrays.
-        not_arrays = sorted(k for k, v in arrays.items() if not isinstance(v, np.ndarray))
-        if not_arrays:
-            raise TeacherStateError(
-                f"teacher state file {path} is corrupt: members {not_arrays} are not arrays"
-            )
+        """Read a state file written by :meth:`save` (no pickle).
+
+        ``path`` is what :meth:`save` was given: ``x`` finds ``x.npz`` when there is no ``x``.
+        Raises ``FileNotFoundError`` if there is neither, and :class:`TeacherStateError` for
+        anything wrong with the file itself (checksums, archive, array headers, metadata).
+        """
+        path = _state_path(path)
+        arrays = _read_archive(path)
         if _META_KEY not in arrays:
             raise TeacherStateError(f"{path} is not a spalp teacher state (no metadata)")
+        meta_bytes = arrays.pop(_META_KEY)
+        if meta_bytes.dtype != np.uint8 or meta_bytes.ndim != 1:
+            raise TeacherStateError(
+                f"teacher state file {path} has corrupt metadata: not a byte string "
+                f"(dtype {meta_bytes.dtype}, shape {meta_bytes.shape})"
+            )
         try:
-            meta = json.loads(arrays.pop(_META_KEY).tobytes().decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise TeacherStateError(f"teacher state file {path} has corrupt metadata") from exc
-        if not isinstance(meta, dict):
-            raise TeacherStateError(f"teacher state file {path} has corrupt metadata")
+            meta = json.loads(meta_bytes.tobytes().decode("utf-8"))
+        except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+            raise TeacherStateError(
+                f"teacher state file {path} has corrupt metadata: {exc}"
+            ) from exc
+        if not isinstance(meta, dict) or _depth(meta) > _MAX_META_DEPTH:
+            raise TeacherStateError(
+                f"teacher state file {path} has corrupt metadata: not a teacher description"
+            )
         return {"meta": meta, "arrays": arrays}
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Teacher:
         """Rebuild a teacher from a file written by :meth:`save` (its class, space and parameters).
 
-        Called on a concrete class, the file must hold a teacher of that class.
+        ``path`` may be what :meth:`save` was given (see :meth:`read_state`). Called on a concrete
+        class, the file must hold a teacher of that class. Every value of the file is checked;
+        anything wrong raises :class:`TeacherStateError` naming the file and the field.
         """
         from spalp.teachers.registry import get_class
 
+        path = _state_path(path)
         state = cls.read_state(path)
         meta = state["meta"]
         try:
             teacher_cls = get_class(meta["teacher"])
             space = TaskSpace.from_dict(meta["task_space"])
             params = _unjsonable(meta["params"])
-        except (KeyError, ValueError, TypeError) as exc:
+        except (KeyError, ValueError, TypeError, OverflowError) as exc:
             raise TeacherStateError(f"teacher state file {path} is malformed: {exc}") from exc
         if cls is not Teacher and not issubclass(teacher_cls, cls):
             raise TeacherStateError(
                 f"{path} holds a {teacher_cls.__name__} teacher, not a {cls.__name__}"
             )
+        if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
+            raise TeacherStateError(f"teacher state file {path} has malformed parameters")
         try:
             teacher = teacher_cls(space, **params)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise TeacherStateError(f"teacher state file {path} has bad parameters: {exc}") from exc
-        teacher.load_state_dict(state)
+        try:
+            teacher.load_state_dict(state)
+        except TeacherStateError as exc:
+            raise TeacherStateError(f"teacher state file {path}: {exc}") from exc
         return teacher
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({self.task_space!r}, {args})"
+
+
+def _split_state(state: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """``(meta, arrays)`` of a state dict, decoded; raises TeacherStateError if it is not one."""
+    try:
+        if _depth(state["meta"]) > _MAX_META_DEPTH:
+            raise ValueError(f"metadata nested deeper than {_MAX_META_DEPTH} levels")
+        meta = _unjsonable(state["meta"])
+        arrays = dict(state["arrays"])
+    except (KeyError, TypeError, ValueError) as exc:
+        detail = f"missing {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise TeacherStateError(f"not a teacher state: {detail}") from exc
+    if not isinstance(meta, dict) or "format_version" not in meta:
+        raise TeacherStateError("not a teacher state: missing 'format_version'")
+    if not all(isinstance(k, str) for k in arrays):
+        raise TeacherStateError("not a teacher state: array names must be strings")
+    return meta, arrays
+
+
+def _depth(value: Any) -> int:
+    """Nesting depth of dicts and lists (0 for a scalar), found level by level without recursion
+    (and without looking further than just past :data:`_MAX_META_DEPTH`)."""
+    depth, level = 0, [value]
+    while depth <= _MAX_META_DEPTH:
+        containers = [v for v in level if isinstance(v, dict | list | tuple)]
+        if not containers:
+            break
+        depth += 1
+        level = [c for v in containers for c in (v.values() if isinstance(v, dict) else v)]
+    return depth
+
+
+def _state_path(path: str | os.PathLike[str]) -> Path:
+    """The state file for ``path`` as given to ``save``: ``path`` itself, else ``path + .npz``."""
+    given = Path(path)
+    if given.exists():
+        if not given.is_file():
+            raise TeacherStateError(f"{given} is not a teacher state file (not a regular file)")
+        return given
+    if given.suffix != ".npz":
+        with_suffix = given.with_name(given.name + ".npz")
+        if with_suffix.is_file():
+            return with_suffix
+        raise FileNotFoundError(f"no teacher state file at {given} (nor at {with_suffix})")
+    raise FileNotFoundError(f"no teacher state file at {given}")
+
+
+def _read_archive(path: Path) -> dict[str, np.ndarray]:
+    """Every member of the ``.npz`` file at ``path`` as an array; raises TeacherStateError.
+
+    The archive and the ``.npy`` headers are parsed here, never unpickled: each member's
+    checksum is verified, its header must describe a plain numeric array of exactly the size of
+    the data that follow, so a damaged header cannot make numpy allocate or read beyond it.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            infos = archive.infolist()
+            names = [info.filename for info in infos]
+            if len(set(names)) != len(names):
+                raise TeacherStateError(f"teacher state file {path} is corrupt: repeated members")
+            members = {}
+            for info in infos:
+                if info.file_size > _MAX_MEMBER_BYTES:
+                    raise TeacherStateError(
+                        f"teacher state file {path} is corrupt: member {info.filename!r} claims "
+                        f"{info.file_size} bytes"
+                    )
+                members[info.filename] = archive.read(info)
+    except TeacherStateError:
+        raise
+    except Exception as exc:  # zipfile raises many types on damaged archives: all mean damage
+        raise TeacherStateError(
+            f"teacher state file {path} is corrupt or truncated: {type(exc).__name__}: {exc}"
+        ) from exc
+    arrays, not_arrays = {}, []
+    for name, data in members.items():
+        array = _parse_npy(data) if name.endswith(".npy") else None
+        if array is None:
+            not_arrays.append(name.removesuffix(".npy"))
+        else:
+            arrays[name.removesuffix(".npy")] = array
+    if not_arrays:
+        raise TeacherStateError(
+            f"teacher state file {path} is corrupt: members {sorted(not_arrays)} are not arrays"
+        )
+    return arrays
+
+
+def _parse_npy(data: bytes) -> np.ndarray | None:
+    """The array in the ``.npy`` bytes ``data``, or ``None`` if they do not hold exactly one plain
+    numeric array (bad magic or header, object or structured dtype, wrong data length)."""
+    from numpy.lib import format as npy
+
+    buffer = io.BytesIO(data)
+    try:
+        version = npy.read_magic(buffer)
+        if version == (1, 0):
+            shape, fortran_order, dtype = npy.read_array_header_1_0(buffer)
+        elif version == (2, 0):
+            shape, fortran_order, dtype = npy.read_array_header_2_0(buffer)
+        else:
+            return None
+    except Exception:  # header parsing raises SyntaxError, TokenError, RecursionError, ...
+        return None
+    if (
+        dtype.kind not in _ARRAY_KINDS
+        or dtype.fields is not None
+        or dtype.subdtype is not None
+        or not all(isinstance(s, int) and s >= 0 for s in shape)
+    ):
+        return None
+    count = math.prod(shape)
+    offset = buffer.tell()
+    if count * dtype.itemsize != len(data) - offset:
+        return None
+    flat = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
+    return flat.reshape(shape, order="F" if fortran_order else "C").copy()

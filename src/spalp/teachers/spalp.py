@@ -19,6 +19,8 @@ from numpy.typing import ArrayLike
 from scipy.optimize import brentq
 
 from spalp.tasks import TaskSpace
+from spalp.teachers._checks import get_bool, get_real
+from spalp.teachers._gmm import Mixture
 from spalp.teachers.alp_gmm import ALPGMM
 from spalp.teachers.registry import register
 
@@ -153,8 +155,8 @@ class SPALP(ALPGMM):
             return np.abs(rewards - nn_rewards)
         return np.abs(squash(rewards - 1.0, self.alpha_) - squash(nn_rewards - 1.0, self.alpha_))
 
-    def _fit_record(self, alps: np.ndarray) -> dict[str, float]:
-        rec = super()._fit_record(alps)
+    def _fit_record(self, alps: np.ndarray, mixture: Mixture | None) -> dict[str, float]:
+        rec = super()._fit_record(alps, mixture)
         rec.update(
             alpha=self.alpha_, regularized=float(self.regularized_), mean_reward=self._window_mean
         )
@@ -176,8 +178,56 @@ class SPALP(ALPGMM):
         return s
 
     def _set_scalars(self, s: dict[str, Any]) -> None:
-        self.alpha_ = float(s["alpha"])
-        self.last_alpha_ = float(s["last_alpha"])
-        self.regularized_ = bool(s["regularized"])
-        self._window_mean = float(s["window_mean"])
+        self.alpha_ = get_real(s, "alpha", where="scalar")
+        self.last_alpha_ = get_real(s, "last_alpha", where="scalar")
+        self.regularized_ = get_bool(s, "regularized", where="scalar")
+        self._window_mean = get_real(s, "window_mean", where="scalar")
+        if not self.alpha_ > 0 or self.regularized_ != math.isfinite(self.alpha_):
+            raise ValueError(
+                f"scalar 'alpha' is {self.alpha_!r} with 'regularized' {self.regularized_}: "
+                "alpha must be finite and > 0 exactly when the squashing is on (inf when off)"
+            )
+        if not (math.isnan(self.last_alpha_) or 0 < self.last_alpha_ < math.inf):
+            raise ValueError(f"scalar 'last_alpha' must be NaN or > 0, got {self.last_alpha_!r}")
+        if not (math.isnan(self._window_mean) or -1.0 <= self._window_mean <= 0.0):
+            raise ValueError(
+                f"scalar 'window_mean' must be NaN or in [-1, 0], got {self._window_mean!r}"
+            )
         super()._set_scalars(s)
+
+    def _check_fit_columns(self, fits: np.ndarray) -> None:
+        """Also: alpha > 0 (inf when off), regularised 0/1, mean shifted reward in [-1, 0], and
+        the last record agreeing with the alpha in force."""
+        super()._check_fit_columns(fits)
+        alpha, regularized, mean_reward = fits[:, 4], fits[:, 5], fits[:, 6]
+        if not (
+            (alpha > 0).all()
+            and np.isin(regularized, (0.0, 1.0)).all()
+            and ((regularized == 1.0) == np.isfinite(alpha)).all()
+            and ((mean_reward >= -1.0) & (mean_reward <= 0.0)).all()
+        ):
+            raise ValueError(
+                "array 'fits' has an alpha <= 0 or NaN, a 'regularized' other than 0/1 or "
+                "disagreeing with alpha, or a mean reward outside [-1, 0]"
+            )
+        on = alpha[regularized == 1.0]
+        if len(fits):
+            last = (alpha[-1], bool(regularized[-1]), mean_reward[-1])
+        else:
+            last = (math.inf, False, math.nan)
+        last_alpha = on[-1] if on.size else math.nan
+        if (
+            (self.alpha_, self.regularized_) != last[:2]
+            or not _same(self._window_mean, last[2])
+            or not _same(self.last_alpha_, last_alpha)
+        ):
+            raise ValueError(
+                f"scalars 'alpha' {self.alpha_!r}, 'regularized' {self.regularized_}, "
+                f"'last_alpha' {self.last_alpha_!r}, 'window_mean' {self._window_mean!r} "
+                "disagree with the fit records"
+            )
+
+
+def _same(a: float, b: float) -> bool:
+    """Equal, NaN equal to NaN."""
+    return a == b or (math.isnan(a) and math.isnan(b))
