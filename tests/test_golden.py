@@ -3,7 +3,8 @@
 ``tests/golden/main_30dcde2.json`` was written by ``tests/golden/record.py`` (its docstring has
 the command) on the code before the records-layer redesign. Integers must match exactly; floats
 to 1e-9 relative (the stored numbers are exact for this machine's BLAS; the margin only absorbs
-another CPU's rounding, far below any change of behaviour).
+another CPU's rounding, far below any change of behaviour). Fit windows (``fit<i>_X``) are
+compared to 1e-6: main stored them as float32, the records layer as float64.
 """
 
 from __future__ import annotations
@@ -23,6 +24,12 @@ _spec.loader.exec_module(record)
 
 
 def _close(actual, expected, what):
+    if what.endswith(".mixtures"):
+        actual = {k: v for k, v in actual.items() if k in expected}  # newer files hold more
+    if what.endswith("_X"):  # (shape, column sums): main stored the window as float32
+        assert actual[0] == expected[0], what
+        np.testing.assert_allclose(actual[1], expected[1], rtol=1e-6, err_msg=what)
+        return
     if isinstance(expected, dict):
         assert sorted(actual) == sorted(expected), what
         for key in expected:

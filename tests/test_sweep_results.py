@@ -12,10 +12,10 @@ pd = pytest.importorskip("pandas")
 from spalp.cli import main  # noqa: E402
 from spalp.experiments import toy  # noqa: E402, F401
 from spalp.experiments.config import sweep_config  # noqa: E402
-from spalp.experiments.io import write_json  # noqa: E402
 from spalp.experiments.results import aggregate_results, load_results  # noqa: E402
 from spalp.experiments.runs import RunSpec  # noqa: E402
 from spalp.experiments.sweep import run_sweep  # noqa: E402
+from spalp.records import write_json  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -32,7 +32,8 @@ from spalp.envs.hypercube import GROWTHS, TRANSFER_NEIGHBOURS, TRANSFER_UNSAMPLE
 from spalp.experiments.ray_backend import TRANSFERS
 from spalp.experiments.rl_runs import RL_KINDS
 from spalp.experiments.runs import RunSpec
-from spalp.experiments.sweep import BACKENDS, teacher_label
+from spalp.experiments.sweep import BACKENDS
+from spalp.records import teacher_label
 from spalp.schema import (
     EPISODES,
     JOBS,

@@ -35,8 +35,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from spalp._atomic import atomic_write_bytes
 from spalp._lock import LOCK
-from spalp.experiments.io import atomic_write_bytes
 from spalp.experiments.runs import (
     RESUMABLE_KINDS,
     SUMMARY,

@@ -25,8 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from spalp.experiments.io import read_json
-from spalp.experiments.runs import FAILED, SUMMARY
+from spalp.records import FAILED, SUMMARY, read_json
 
 __all__ = [
     "DEFAULT_BY",

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spalp.experiments.io import read_json, write_json
+from spalp.records import FAILED, SPEC, SUMMARY, read_json, write_format, write_json
 
 __all__ = [
     "FAILED",
@@ -37,8 +37,6 @@ __all__ = [
     "run_dir_under",
 ]
 
-SUMMARY = "summary.json"
-FAILED = "failed.json"
 
 #: kind -> function(spec, run_dir) -> summary dict (metrics). The runner adds the bookkeeping.
 RUN_KINDS: dict[str, Callable[..., dict[str, Any]]] = {}
@@ -199,7 +197,7 @@ def execute_run(spec: RunSpec, run_dir: str | Path, *, progress: bool = False) -
         return read_json(run_dir / SUMMARY)
     if spec.kind not in RUN_KINDS:
         raise ValueError(f"unknown run kind {spec.kind!r}; known: {', '.join(sorted(RUN_KINDS))}")
-    config = run_dir / "config.json"
+    config = run_dir / SPEC
     if spec.kind in RESUMABLE_KINDS and config.is_file():
         stored = read_json(config)
         if _canonical(stored) != _canonical(spec.to_dict()):
@@ -212,6 +210,7 @@ def execute_run(spec: RunSpec, run_dir: str | Path, *, progress: bool = False) -
         if run_dir.exists():
             shutil.rmtree(run_dir)
         run_dir.mkdir(parents=True)
+        write_format(run_dir, spec.kind)
         write_json(config, spec.to_dict())
     start = time.perf_counter()
     try:

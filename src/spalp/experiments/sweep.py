@@ -23,7 +23,6 @@ import numpy as np
 
 from spalp._lock import LOCK, DirectoryLockedError, directory_lock
 from spalp._progress import progress_bar
-from spalp.experiments.io import read_json, write_json
 from spalp.experiments.runs import (
     FAILED,
     SUMMARY,
@@ -34,6 +33,7 @@ from spalp.experiments.runs import (
     is_failed,
     run_dir_under,
 )
+from spalp.records import SPEC, SWEEP, read_json, teacher_label, write_json
 
 __all__ = [
     "BACKENDS",
@@ -47,13 +47,6 @@ __all__ = [
     "sweep_lock",
     "teacher_label",
 ]
-
-
-def teacher_label(name: str, options: dict[str, Any]) -> str:
-    """Short label of a teacher config, e.g. ``spalp(rb=-0.4)``."""
-    if name == "spalp" and "reward_bound" in options:
-        return f"spalp(rb={float(options['reward_bound']):g})"
-    return name
 
 
 class SweepLockedError(DirectoryLockedError):
@@ -207,7 +200,7 @@ def _run_locked(
 ) -> SweepResult:
     todo = [(s, run_dir_under(out / "runs", s)) for s in specs]
     _check_same_specs(todo)
-    _write_listing(out / "sweep.json", specs, paths)
+    _write_listing(out / SWEEP, specs, paths)
     failures: list[tuple[RunSpec, str]] = []
     pending = []
     skipped = 0
@@ -265,7 +258,7 @@ def _check_same_specs(todo: list[tuple[RunSpec, Path]]) -> None:
     """
     stale = []
     for spec, run_dir in todo:
-        config = run_dir / "config.json"
+        config = run_dir / SPEC
         if not (is_complete(run_dir) or is_failed(run_dir)) or not config.is_file():
             continue
         try:

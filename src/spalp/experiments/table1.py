@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from spalp._atomic import atomic_write_bytes
 from spalp.experiments.config import (
     EPISODES,
     REWARD_BOUND,
@@ -22,9 +23,8 @@ from spalp.experiments.config import (
     check_options,
     check_table,
 )
-from spalp.experiments.io import atomic_write_bytes
 from spalp.experiments.runs import RunSpec
-from spalp.experiments.sweep import teacher_label
+from spalp.records import parse_teacher_label, teacher_label
 
 __all__ = [
     "FIXED_REWARD_BOUND",
@@ -238,12 +238,12 @@ def table1_markdown(
         spalp = {
             teacher: vals
             for (e, teacher), vals in by.items()
-            if e == env and teacher.startswith("spalp(rb=")
+            if e == env and parse_teacher_label(teacher)[1] is not None
         }
         p_mean, p_se, p_rb = paper["spalp"]
         if spalp:
             best = max(spalp, key=lambda t: np.mean(spalp[t]))
-            rb_best = best[len("spalp(rb=") : -1]
+            rb_best = f"{parse_teacher_label(best)[1]:g}"
             lines.append(
                 f"| {d} | {growth} | {tl_s} | spalp (best r_b) | {rb_best} | "
                 f"{_fmt(*_stats(spalp[best])[:2])} | {_fmt(p_mean, p_se)} (r_b {p_rb:g}) | "
@@ -266,12 +266,12 @@ def table1_markdown(
 
 def _all_bounds_table(by: dict[tuple[str, str], list[float]]) -> list[str]:
     bounds = sorted(
-        {t for (_, t) in by if t.startswith("spalp(rb=")},
-        key=lambda t: -float(t[len("spalp(rb=") : -1]),
+        {t for (_, t) in by if parse_teacher_label(t)[1] is not None},
+        key=lambda t: -parse_teacher_label(t)[1],
     )
     if not bounds:
         return []
-    head = " | ".join(b[len("spalp(rb=") : -1] for b in bounds)
+    head = " | ".join(f"{parse_teacher_label(b)[1]:g}" for b in bounds)
     lines = [
         "## SPALP for every r_b (mean over seeds)",
         "",

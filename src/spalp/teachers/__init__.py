@@ -11,6 +11,7 @@ import os
 
 from spalp.teachers.alp_gmm import ALPGMM
 from spalp.teachers.base import STATE_FORMAT_VERSION, Teacher, TeacherStateError
+from spalp.teachers.fits import FitListener, FitRecord
 from spalp.teachers.random import RandomTeacher
 from spalp.teachers.registry import available, get_class, make, register
 from spalp.teachers.spalp import SPALP, solve_alpha, squash
@@ -19,6 +20,8 @@ __all__ = [
     "ALPGMM",
     "SPALP",
     "STATE_FORMAT_VERSION",
+    "FitListener",
+    "FitRecord",
     "RandomTeacher",
     "Teacher",
     "TeacherStateError",

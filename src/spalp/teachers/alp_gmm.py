@@ -11,6 +11,7 @@ Read top to bottom: :meth:`ALPGMM._sample_unit`, :meth:`ALPGMM._update`, :meth:`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from typing import Any
@@ -22,6 +23,7 @@ from spalp.teachers._checks import get_bool, get_float_array, get_int, get_real,
 from spalp.teachers._gmm import BACKENDS, COVARIANCE_TYPES, CRITERIA, Mixture, fit_best_mixture
 from spalp.teachers._history import MIN_NEIGHBOURS, TIE_RULES, EpisodeHistory
 from spalp.teachers.base import Teacher
+from spalp.teachers.fits import FitRecord
 from spalp.teachers.registry import register
 
 __all__ = ["ALPGMM"]
@@ -320,6 +322,32 @@ class ALPGMM(Teacher):
             self.gmm_ = mixture
             self._build_sampler()
         self.fits_.append(self._fit_record(alps, mixture))
+        fitted = alps if column is None else column
+        self._new_fit = FitRecord.from_teacher(
+            self.fits_[-1], self._to_unit(self.history_.tasks[w]), fitted,
+            self._unit_mixture(mixture), **self._record_extras(),
+        )  # fmt: skip
+
+    def _to_unit(self, work: np.ndarray) -> np.ndarray:
+        """Working coordinates ``(n, d)`` -> unit cube."""
+        if self.normalize_tasks:
+            return work
+        low, high = self.task_space.low, self.task_space.high
+        return (work - low) / (high - low)
+
+    def _unit_mixture(self, mixture: Mixture | None) -> Mixture | None:
+        """``mixture`` with its task coordinates in the unit cube (ALP column unchanged)."""
+        if mixture is None or self.normalize_tasks:
+            return mixture
+        scale = np.append(1.0 / (self.task_space.high - self.task_space.low), 1.0)
+        means = mixture.means.copy()
+        means[:, :-1] = self._to_unit(means[:, :-1])
+        covs = mixture.covariances * np.outer(scale, scale)
+        return dataclasses.replace(mixture, means=means, covariances=covs)
+
+    def _record_extras(self) -> dict[str, Any]:
+        """Extra :class:`FitRecord` fields of this teacher (SPALP: alpha, regularized)."""
+        return {}
 
     def _fit_column(self, alps: np.ndarray, w: slice) -> np.ndarray | None:
         """The ALP column of the fit rows: ``alps`` itself unless it overflowed or exceeds

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 from spalp._atomic import atomic_write_bytes
 from spalp.tasks import TaskSpace
 from spalp.teachers._checks import get_int
+from spalp.teachers.fits import FitListener, FitRecord
 
 __all__ = ["STATE_FORMAT_VERSION", "Teacher", "TeacherStateError", "check_reward"]
 
@@ -121,6 +122,8 @@ class Teacher(ABC):
         self.seed = None if seed is None else int(seed)
         self.rng_ = np.random.default_rng(self.seed)
         self.n_episodes_ = 0
+        self._fit_listeners: list[FitListener] = []
+        self._new_fit: FitRecord | None = None  # set by a fit, published by update()
 
     # ------------------------------------------------------------------ public API
     def sample(self) -> np.ndarray:
@@ -144,6 +147,25 @@ class Teacher(ABC):
         value = check_reward(reward)
         self._update(self.task_space.to_unit(task_arr), value, info)
         self.n_episodes_ += 1
+        record, self._new_fit = self._new_fit, None
+        if record is not None:
+            for listener in tuple(self._fit_listeners):
+                listener(record)
+
+    def add_fit_listener(self, listener: FitListener) -> None:
+        """Call ``listener(record)`` with a :class:`~spalp.teachers.fits.FitRecord` after each
+        mixture fit (from inside the :meth:`update` that triggered it, once it is counted).
+
+        Listeners are not part of the teacher's state: they are not saved, and a loaded teacher
+        has none. A teacher that never fits (random) never calls them.
+        """
+        if not callable(listener):
+            raise TypeError(f"a fit listener must be callable, got {listener!r}")
+        self._fit_listeners.append(listener)
+
+    def remove_fit_listener(self, listener: FitListener) -> None:
+        """Stop calling ``listener`` (``ValueError`` if it was not added)."""
+        self._fit_listeners.remove(listener)
 
     def metrics(self) -> dict[str, float]:
         """Numbers worth logging now (name -> float)."""

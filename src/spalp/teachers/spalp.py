@@ -162,6 +162,9 @@ class SPALP(ALPGMM):
         )
         return rec
 
+    def _record_extras(self) -> dict[str, Any]:
+        return {"alpha": float(self.alpha_), "regularized": bool(self.regularized_)}
+
     def metrics(self) -> dict[str, float]:
         out = super().metrics()
         out.update(alpha=self.alpha_, regularized=float(self.regularized_))

@@ -1,0 +1,83 @@
+"""The records layer: every run file named, written and read in one place.
+
+Run kinds (the toy loop, the SB3 training callbacks) write through it, and ``spalp results`` and
+``spalp.plots`` read through it; nothing else spells a run file's name. It sits above the teachers
+(whose :class:`~spalp.teachers.FitRecord` it stores) and below ``spalp.rl`` and
+``spalp.experiments``.
+
+- :mod:`spalp.records.files`: the file names, the JSON / CSV / NPZ conventions, atomic writes,
+  the records format version, checkpoint file names;
+- :mod:`spalp.records.fits`: the fit log (``fits.csv``, ``mixtures.npz``) of every run kind;
+- :mod:`spalp.records.runs`: :func:`read_run` for any run directory;
+- :mod:`spalp.records.labels`: teacher labels.
+"""
+
+from spalp.records.files import (
+    CHECKPOINTS,
+    CURVE,
+    EVALUATION,
+    FAILED,
+    FITS,
+    FORMAT,
+    FORMAT_VERSION,
+    LATEST,
+    MIXTURES,
+    REEVALUATION,
+    SETTINGS,
+    SPEC,
+    SUMMARY,
+    SWEEP,
+    TEACHER_STATE,
+    RecordsFormatError,
+    check_format,
+    checkpoint_file,
+    checkpoint_steps,
+    read_csv,
+    read_json,
+    write_csv,
+    write_format,
+    write_json,
+    write_npz,
+)
+from spalp.records.fits import FitLog, Mixtures, MixtureSnapshot, read_fits, read_mixtures
+from spalp.records.labels import parse_teacher_label, teacher_label
+from spalp.records.runs import RunRecord, find_runs, is_run_dir, read_run
+
+__all__ = [
+    "CHECKPOINTS",
+    "CURVE",
+    "EVALUATION",
+    "FAILED",
+    "FITS",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "LATEST",
+    "MIXTURES",
+    "REEVALUATION",
+    "SETTINGS",
+    "SPEC",
+    "SUMMARY",
+    "SWEEP",
+    "TEACHER_STATE",
+    "FitLog",
+    "MixtureSnapshot",
+    "Mixtures",
+    "RecordsFormatError",
+    "RunRecord",
+    "check_format",
+    "checkpoint_file",
+    "checkpoint_steps",
+    "find_runs",
+    "is_run_dir",
+    "parse_teacher_label",
+    "read_csv",
+    "read_fits",
+    "read_json",
+    "read_mixtures",
+    "read_run",
+    "teacher_label",
+    "write_csv",
+    "write_format",
+    "write_json",
+    "write_npz",
+]
