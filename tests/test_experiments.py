@@ -16,8 +16,9 @@ import pytest
 from spalp.cli import main
 from spalp.experiments import toy  # noqa: F401  (registers the "toy" run kind)
 from spalp.experiments.config import merge_toy_config, toy_specs
+from spalp.experiments.results import aggregate_rows, summary_rows
 from spalp.experiments.runs import RunSpec, execute_run, is_complete
-from spalp.experiments.sweep import aggregate, run_sweep
+from spalp.experiments.sweep import run_sweep
 from spalp.experiments.table1 import PAPER_TABLE1, TOY_CONFIGS, table1_markdown, table1_specs
 
 
@@ -103,12 +104,17 @@ def test_duplicate_runs_rejected(tmp_path):
         run_sweep([_spec(), _spec()], tmp_path, progress=False)
 
 
-def test_aggregate_mean_and_standard_error():
-    rows = aggregate(
-        [{"labels": {"env": "e", "teacher": "t"}, "final_mastered": v} for v in (10.0, 20.0, 30.0)]
-    )
-    assert rows == [{"env": "e", "teacher": "t", "mean": 20.0, "se": pytest.approx(10 / 3**0.5),
-                     "n": 3}]  # fmt: skip
+def test_aggregate_mean_standard_error_and_interval():
+    summaries = [{"labels": {"env": "e", "teacher": "t"}, "kind": "toy", "final_mastered": v}
+                 for v in (10.0, 20.0, 30.0)]  # fmt: skip
+    (row,) = aggregate_rows(summary_rows(summaries), metrics=["final_mastered"])
+    keys = (row["kind"], row["env"], row["teacher"], row["n"], row["failed"])
+    assert keys == ("toy", "e", "t", 3, 0)
+    assert row["final_mastered_mean"] == 20.0
+    assert row["final_mastered_se"] == pytest.approx(10 / 3**0.5)
+    half = 4.302652729911275 * 10 / 3**0.5  # t(0.975, 2 dof) * SE
+    assert row["final_mastered_ci95_low"] == pytest.approx(20.0 - half)
+    assert row["final_mastered_ci95_high"] == pytest.approx(20.0 + half)
 
 
 def test_toy_cli_end_to_end(tmp_path, capsys):

@@ -57,7 +57,8 @@ def test_aggregate_mean_se_n(sweep):
     agg = aggregate_results(df, metrics=["final_mastered", "wall_seconds"])
     assert list(agg.columns) == [
         "kind", "env", "teacher", "n", "failed", "final_mastered_mean", "final_mastered_se",
-        "wall_seconds_mean", "wall_seconds_se",
+        "final_mastered_ci95_low", "final_mastered_ci95_high", "wall_seconds_mean",
+        "wall_seconds_se", "wall_seconds_ci95_low", "wall_seconds_ci95_high",
     ]  # fmt: skip
     assert len(agg) == 6
     for _, r in agg.iterrows():

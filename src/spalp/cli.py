@@ -23,7 +23,7 @@ TOY_FLAGS = (
 def _cmd_toy(args: argparse.Namespace) -> int:
     from spalp.experiments import toy  # noqa: F401  (registers the run kind)
     from spalp.experiments.config import check_specs, load_config, merge_toy_config, toy_specs
-    from spalp.experiments.sweep import aggregate, markdown_table, run_sweep
+    from spalp.experiments.sweep import run_sweep
 
     file_cfg = load_config(args.config) if args.config is not None else {}
     flags = {key: getattr(args, key) for key in TOY_FLAGS}
@@ -34,11 +34,30 @@ def _cmd_toy(args: argparse.Namespace) -> int:
     specs = toy_specs(cfg)
     check_specs(specs, cfg.where("teacher", "teacher_options"))
     result = run_sweep(specs, cfg["out"], jobs=cfg["jobs"], progress=not args.quiet)
-    table = markdown_table(aggregate(result.summaries))
-    Path(cfg["out"], "table.md").write_text(table, encoding="utf-8")
-    print(table, end="")
+    _print_table(result.summaries, cfg["out"])
     print(f"\n{len(result.summaries)} runs in {cfg['out']} ({result.skipped} already done)")
     return _report_failures(result)
+
+
+def _print_table(summaries: list[dict[str, Any]], out: str | Path) -> None:
+    """The one results table of the finished runs, printed and written to ``<out>/table.md``."""
+    from spalp._atomic import atomic_write_text
+    from spalp.experiments.results import (
+        DEFAULT_BY,
+        aggregate_rows,
+        format_table,
+        headline_metrics,
+        summary_rows,
+    )
+    from spalp.records import TABLE
+
+    rows = summary_rows(summaries)
+    if not rows:
+        return
+    metrics = headline_metrics(rows)
+    table = format_table(aggregate_rows(rows, metrics=metrics), metrics, DEFAULT_BY)
+    atomic_write_text(Path(out) / TABLE, table)
+    print(table, end="")
 
 
 def _report_failures(result) -> int:
@@ -103,49 +122,29 @@ def _plot(path: Path) -> list[Path]:
     return plot_dir(path)
 
 
-#: Metrics shown by default by ``spalp sweep`` / ``spalp results``, where the runs have them.
-HEADLINE_METRICS = ("final_mastered", "final_catch_rate_target", "final_catch_rate_uniform")
 
 
 def _cmd_results(args: argparse.Namespace) -> int:
+    from spalp.experiments import results as res
+
     if not Path(args.dir).is_dir():
         print(f"error: {args.dir} is not a directory", file=sys.stderr)
         return 2
-    try:
-        import pandas  # noqa: F401
-    except ImportError:
-        if any(v is not None for v in (args.csv, args.runs_csv, args.by)):
-            raise ValueError(
-                "--csv, --runs-csv and --by need pandas: pip install 'spalp-rl[results]'"
-            ) from None
-        return _results_without_pandas(args)
-    from spalp.experiments.results import (
-        DEFAULT_BY,
-        aggregate_results,
-        damaged_runs,
-        format_table,
-        load_results,
-        metric_columns,
-    )
-
-    df = load_results(args.dir)
+    rows = res.load_rows(args.dir)
+    metrics = args.metric if args.metric is not None else res.headline_metrics(rows)
+    by = args.by if args.by is not None else list(res.DEFAULT_BY)
+    agg = res.aggregate_rows(rows, by=by, metrics=metrics)
     if args.runs_csv:
-        df.to_csv(args.runs_csv, index=False)
-    metrics = args.metric
-    if metrics is None:
-        available = metric_columns(df)
-        metrics = [m for m in HEADLINE_METRICS if m in available] or available
-    by = args.by if args.by is not None else list(DEFAULT_BY)
-    agg = aggregate_results(df, by=by, metrics=metrics)
+        res.write_rows(args.runs_csv, rows)
     if args.csv:
-        agg.to_csv(args.csv, index=False)
-    print(format_table(agg, metrics, by), end="")
-    counts = df["status"].value_counts().to_dict()
+        res.write_rows(args.csv, agg)
+    print(res.format_table(agg, metrics, by), end="")
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "failed", "unfinished")}
     print(
-        f"\n{len(df)} runs: {counts.get('ok', 0)} finished, {counts.get('failed', 0)} failed, "
-        f"{counts.get('unfinished', 0)} unfinished, {counts.get('damaged', 0)} damaged"
+        f"\n{len(rows)} runs: {counts['ok']} finished, {counts['failed']} failed, "
+        f"{counts['unfinished']} unfinished, {len(res.damaged_runs(rows))} damaged"
     )
-    _report_damaged(damaged_runs(df))
+    _report_damaged(res.damaged_runs(rows))
     for path in (args.csv, args.runs_csv):
         if path:
             print(f"wrote {path}")
@@ -158,23 +157,9 @@ def _report_damaged(problems: list[str]) -> None:
         print(f"warning: damaged run left out of the table: {problem}", file=sys.stderr)
 
 
-def _results_without_pandas(args: argparse.Namespace) -> int:
-    from spalp.experiments.sweep import aggregate, load_summaries, markdown_table
-
-    damaged: list[str] = []
-    summaries = load_summaries(args.dir, damaged=damaged)
-    _report_damaged(damaged)
-    if not summaries:
-        print(f"error: no finished runs (summary.json) under {args.dir}", file=sys.stderr)
-        return 2
-    for metric in args.metric if args.metric is not None else ["final_mastered"]:
-        print(markdown_table(aggregate(summaries, metric), metric), end="")
-    return 0
-
-
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from spalp.experiments.config import load_sweep_config
-    from spalp.experiments.sweep import aggregate, markdown_table, run_sweep
+    from spalp.experiments.sweep import run_sweep
 
     cfg = load_sweep_config(args.config)
     out = args.out if args.out is not None else cfg.out
@@ -200,15 +185,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         ray_options=ray_options if backend == "ray" else None,
     )
     wall = time.perf_counter() - start
-    if result.summaries:
-        # The headline metric of the kind: % mastered (toy, Stump Tracks) or the catch rate.
-        metric = next(
-            (m for m in HEADLINE_METRICS if all(m in s for s in result.summaries)), None
-        )
-        if metric is not None:
-            table = markdown_table(aggregate(result.summaries, metric), metric)
-            Path(out, "table.md").write_text(table, encoding="utf-8")
-            print(table, end="")
+    _print_table(result.summaries, out)
     print(
         f"\n{len(result.summaries)}/{len(result.specs)} runs finished in {out} "
         f"({result.skipped} already done, {wall:.1f} s, backend {backend})"
@@ -312,7 +289,9 @@ def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
 def _add_results_parser(sub: argparse._SubParsersAction) -> None:
     from spalp.experiments.config import SWEEP_SCHEMA
 
-    res = sub.add_parser("results", help="table of the runs under a sweep directory")
+    res = sub.add_parser(
+        "results", help="table of the runs under a folder: a sweep, toy runs, spalp train runs"
+    )
     res.add_argument("dir")
     res.add_argument(
         "--metric", nargs="+", help="metric column(s) (default final_mastered, else all)"

@@ -1,47 +1,243 @@
-"""The runs of a sweep as a pandas DataFrame, aggregated over seeds (``spalp results``).
+"""Tables of runs: one row per run of any kind, aggregated over seeds, in one Markdown format.
 
-Needs the ``results`` extra (pandas), imported when a function here is called.
+Every front end goes through here: ``spalp results DIR`` (a sweep, a toy output folder, one
+``spalp train`` directory or a folder of them), and the tables ``spalp toy``, ``spalp sweep`` and
+``spalp reproduce`` print after their runs. Runs are read with :func:`spalp.records.read_run`.
 
-:func:`load_results` reads every run directory below a sweep directory (any directory holding a
-``config.json`` of a :class:`~spalp.experiments.runs.RunSpec`): one row per run with
+:func:`load_rows` gives one row (a dict) per run directory:
 
-- ``run``: the run directory relative to the sweep directory;
+- ``run``: the run directory relative to the folder read;
 - ``status``: ``"ok"`` (``summary.json``), ``"failed"`` (``failed.json``), ``"unfinished"``, or
-  ``"damaged"`` (its ``config.json`` or ``summary.json`` cannot be read; ``error`` says why);
+  ``"damaged"`` (its spec or summary cannot be read; ``error`` says why);
 - ``kind``, ``env`` and ``teacher`` (the labels), ``teacher_name``, ``seed``, ``length``;
-- the config columns ``env.<option>`` and ``teacher.<option>`` (one per option used anywhere);
-- the final metrics of the summary (``final_mastered``, ``wall_seconds``, ...; NaN where absent).
+- the config columns ``env.<option>`` and ``teacher.<option>``;
+- the metrics of the summary (``final_mastered``, ``wall_seconds``, ...).
 
-:func:`aggregate_results` groups the finished runs by configuration columns and gives, per metric,
-``<metric>_mean``, ``<metric>_se`` (standard error of the mean over seeds, ``std(ddof=1)/sqrt(n)``;
-NaN for one run) and ``n``.
+:func:`aggregate_rows` groups the finished runs and gives, per metric, ``<metric>_mean``,
+``<metric>_se`` (the standard error of the mean over seeds, :func:`scipy.stats.sem`; NaN for one
+run), ``<metric>_ci95_low`` / ``_high`` (the 95 % Student-t interval of the mean) and ``n``.
+:func:`format_table` is the one Markdown table. ``load_results`` / ``aggregate_results`` are the
+same as pandas DataFrames (the ``results`` extra).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from spalp.records import FAILED, SUMMARY, read_json
+import numpy as np
+
+from spalp.records import find_runs, read_run, write_csv
 
 __all__ = [
     "DEFAULT_BY",
+    "HEADLINE_METRICS",
     "aggregate_results",
+    "aggregate_rows",
     "damaged_runs",
     "format_table",
+    "headline_metrics",
     "load_results",
+    "load_rows",
     "metric_columns",
+    "summary_rows",
+    "write_rows",
 ]
 
-#: Default grouping of :func:`aggregate_results`: one row per configuration.
+#: Default grouping: one row per configuration (seeds pooled).
 DEFAULT_BY = ("kind", "env", "teacher")
+#: Metrics shown by default, where the runs have them: % mastered (toy, walker), catch rates.
+HEADLINE_METRICS = ("final_mastered", "final_catch_rate_target", "final_catch_rate_uniform")
 #: Summary keys that are bookkeeping, not metrics.
-_NOT_METRICS = {"episodes", "seed", "kind", "teacher", "labels"}
+_NOT_METRICS = {"episodes", "seed", "kind", "teacher", "labels", "format_version"}
+_CONFIG = {"run", "status", "kind", "env", "teacher", "teacher_name", "seed", "length", "error"}
 
 
+# ------------------------------------------------------------------------------ rows
+def _cell(value: Any) -> Any:
+    """Lists and tables do not fit a cell: JSON text; numbers (not bools) as floats."""
+    if isinstance(value, dict | list | tuple):
+        return json.dumps(value, sort_keys=True)
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)  # "inf" / "nan" as the JSON convention writes them
+        except ValueError:
+            return value
+    return value
+
+
+def load_rows(root: str | Path) -> list[dict[str, Any]]:
+    """One row per run directory below ``root`` (or ``root`` itself); see the module docstring.
+
+    Raises ``ValueError`` when ``root`` is not a directory or holds no run.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise ValueError(f"{root} is not a directory")
+    rows = [_run_row(root, path) for path in find_runs(root)]
+    if not rows:
+        raise ValueError(f"no run directories (config.json or run.json of a run) under {root}")
+    return rows
+
+
+def _run_row(root: Path, path: Path) -> dict[str, Any]:
+    rel = path.relative_to(root).as_posix() or "."
+    try:
+        run = read_run(path)
+    except (ValueError, TypeError, KeyError) as exc:
+        return {"run": rel, "status": "damaged", "error": str(exc)}
+    row: dict[str, Any] = {
+        "run": rel, "status": "unfinished", "kind": run.kind, "env": run.env,
+        "teacher": run.teacher, "teacher_name": run.teacher_name, "seed": run.seed,
+        "length": run.length, **{k: _cell(v) for k, v in run.options.items()},
+    }  # fmt: skip
+    if run.summary is not None:
+        row["status"] = "ok"
+        row.update({k: _cell(v) for k, v in run.summary.items() if k not in _NOT_METRICS})
+    elif run.failed:
+        row.update(status="failed", error=run.error)
+    return row
+
+
+def summary_rows(summaries: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows of finished runs from their ``summary.json`` contents (as a sweep returns them)."""
+    rows = []
+    for s in summaries:
+        labels = s.get("labels") or {}
+        teacher = labels.get("teacher", s.get("teacher", ""))
+        row = {"status": "ok", "kind": s.get("kind", ""), "env": labels.get("env", ""),
+               "teacher": teacher, "seed": s.get("seed")}  # fmt: skip
+        row.update({k: _cell(v) for k, v in s.items() if k not in _NOT_METRICS})
+        rows.append(row)
+    return rows
+
+
+def damaged_runs(rows: Any) -> list[str]:
+    """``"<run>: <error>"`` of every damaged row (of rows, or a :func:`load_results` frame)."""
+    if hasattr(rows, "to_dict"):
+        rows = rows.to_dict("records")
+    return [f"{r['run']}: {r['error']}" for r in rows if r.get("status") == "damaged"]
+
+
+def metric_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Numeric metric columns of the finished rows, sorted, ``wall_seconds`` last."""
+    names = {
+        k for r in rows if r.get("status") == "ok" for k, v in r.items()
+        if k not in _CONFIG and not k.startswith(("env.", "teacher.")) and isinstance(v, float)
+    }  # fmt: skip
+    return sorted(names, key=lambda c: (c == "wall_seconds", c))
+
+
+def headline_metrics(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The metrics a table shows by default: the headline ones present, else all."""
+    available = metric_columns(rows)
+    return [m for m in HEADLINE_METRICS if m in available] or available
+
+
+# ------------------------------------------------------------------------------ aggregation
+def interval(values: Sequence[float]) -> tuple[float, float, float, float]:
+    """``(mean, standard error, 95 % low, 95 % high)`` of ``values`` (Student t; NaN if n < 2)."""
+    from scipy import stats
+
+    v = np.asarray([x for x in values if not math.isnan(x)], dtype=np.float64)
+    if v.size == 0:
+        return (math.nan,) * 4
+    mean = float(v.mean())
+    if v.size < 2:
+        return mean, math.nan, math.nan, math.nan
+    se = float(stats.sem(v))
+    half = float(stats.t.ppf(0.975, v.size - 1) * se)
+    return mean, se, mean - half, mean + half
+
+
+def aggregate_rows(
+    rows: Sequence[dict[str, Any]],
+    by: Sequence[str] = DEFAULT_BY,
+    metrics: Sequence[str] | None = None,
+) -> list[dict[str, Any]]:
+    """Per group of ``by``: ``n``, ``failed`` and each metric's mean, SE and 95 % interval.
+
+    Damaged rows are in no group (their keys may be unknown; :func:`damaged_runs` names them).
+    Raises ``ValueError`` for an unknown column or metric.
+    """
+    usable = [r for r in rows if r.get("status") != "damaged"]
+    metrics = list(metrics) if metrics is not None else headline_metrics(usable)
+    _check_columns(usable, by, metrics)
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in usable:
+        groups.setdefault(tuple(_key(r.get(c)) for c in by), []).append(r)
+    out = []
+    for key, group in _sorted_groups(groups):
+        done = [r for r in group if r["status"] == "ok"]
+        row: dict[str, Any] = dict(zip(by, key, strict=True))
+        row.update(n=len(done), failed=sum(r["status"] == "failed" for r in group))
+        for m in metrics:
+            values = [v for r in done if isinstance(v := r.get(m), float)]
+            mean, se, low, high = interval(values)
+            row.update({f"{m}_mean": mean, f"{m}_se": se, f"{m}_ci95_low": low,
+                        f"{m}_ci95_high": high})  # fmt: skip
+        out.append(row)
+    return out
+
+
+def _key(value: Any) -> Any:
+    return "" if value is None or (isinstance(value, float) and math.isnan(value)) else value
+
+
+def _sorted_groups(groups: dict[tuple, list]) -> list[tuple[tuple, list]]:
+    try:
+        return sorted(groups.items(), key=lambda kv: kv[0])
+    except TypeError:  # keys of mixed types that do not order: keep the order of appearance
+        return list(groups.items())
+
+
+def _check_columns(rows: Sequence[dict[str, Any]], by: Sequence[str], metrics: Sequence[str]):
+    columns = {k for r in rows for k in r}
+    missing = [c for c in by if c not in columns]
+    if missing:
+        raise ValueError(
+            f"unknown column(s) {', '.join(missing)} for --by; "
+            f"columns: {', '.join(sorted(columns))}"
+        )
+    bad = [m for m in metrics if m not in metric_columns(rows)]
+    if bad:
+        raise ValueError(
+            f"unknown metric(s) {', '.join(bad)}; metrics: {', '.join(metric_columns(rows))}"
+        )
+
+
+def format_table(agg: Sequence[dict[str, Any]], metrics: Sequence[str], by: Sequence[str]) -> str:
+    """The Markdown table of :func:`aggregate_rows`: ``mean ± SE`` per metric, ``n``, ``failed``."""
+    head = [*by, *[f"{m} (mean ± SE)" for m in metrics], "n", "failed"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(by) + "---:|" * (len(metrics) + 2)]
+    for r in agg:
+        cells = [str(r[c]) for c in by]
+        for m in metrics:
+            mean, se = r[f"{m}_mean"], r[f"{m}_se"]
+            se_text = "n/a" if math.isnan(se) else f"{se:.2f}"
+            cells.append("n/a" if math.isnan(mean) else f"{mean:.2f} ± {se_text}")
+        cells += [str(int(r["n"])), str(int(r["failed"]))]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
+    """Rows (of runs or groups) as a CSV file; the header is every column, in order of appearance.
+
+    Missing cells are empty; non-finite numbers are written ``inf`` / ``nan``.
+    """
+    header: list[str] = []
+    for r in rows:
+        header += [k for k in r if k not in header]
+    return write_csv(path, header, [[r.get(k, "") for k in header] for r in rows])
+
+
+# ------------------------------------------------------------------------------ pandas
 def _pandas():
     try:
         import pandas as pd
@@ -52,194 +248,18 @@ def _pandas():
     return pd
 
 
-def _cell(value: Any) -> Any:
-    # Lists and tables do not fit a cell: keep them as JSON text.
-    if isinstance(value, dict | list | tuple):
-        return json.dumps(value, sort_keys=True)
-    return value
+def load_results(root: str | Path):
+    """:func:`load_rows` as a pandas DataFrame."""
+    return _pandas().DataFrame(load_rows(root))
 
 
-def load_results(sweep_dir: str | Path):
-    """One row per run directory below ``sweep_dir`` (see the module docstring); a DataFrame.
-
-    A run directory whose ``config.json`` or ``summary.json`` cannot be read is not dropped: it
-    gets ``status`` ``"damaged"`` and an ``error`` naming the file and what is wrong with it.
-    Raises ``ValueError`` when ``sweep_dir`` is not a directory or holds no run.
-    """
+def aggregate_results(df, by: Sequence[str] = DEFAULT_BY, metrics: Sequence[str] | None = None):
+    """:func:`aggregate_rows` of a :func:`load_results` frame (or rows), as a DataFrame."""
     pd = _pandas()
-    root = Path(sweep_dir)
-    if not root.is_dir():
-        raise ValueError(f"{root} is not a directory")
-    rows = [row for config in sorted(root.rglob("config.json")) if (row := _run_row(root, config))]
-    if not rows:
-        raise ValueError(f"no run directories (config.json of a run) under {root}")
-    return pd.DataFrame(rows)
+    rows = df.to_dict("records") if hasattr(df, "to_dict") else list(df)
+    rows = [{k: v for k, v in r.items() if not _is_missing(v)} for r in rows]
+    return pd.DataFrame(aggregate_rows(rows, by=by, metrics=metrics))
 
 
-def _run_row(root: Path, config: Path) -> dict[str, Any] | None:
-    """The row of the run whose spec is ``config``; ``None`` for a config.json of no run."""
-    run_dir = config.parent
-    has_outcome = (run_dir / SUMMARY).is_file() or (run_dir / FAILED).is_file()
-    rel = run_dir.relative_to(root).as_posix()
-    try:
-        row = _spec_columns(read_json(config))
-    except (ValueError, TypeError, KeyError, AttributeError) as exc:
-        if not has_outcome:
-            return None  # some other config.json (e.g. inside an RL training dir)
-        return {"run": rel, "status": "damaged", "error": f"{config}: {_reason(exc)}"}
-    row = {"run": rel, "status": "unfinished", **row}
-    if (run_dir / SUMMARY).is_file():
-        try:
-            row.update(_summary_columns(read_json(run_dir / SUMMARY)), status="ok")
-        except (ValueError, TypeError, AttributeError) as exc:
-            row.update(status="damaged", error=f"{run_dir / SUMMARY}: {_reason(exc)}")
-    elif (run_dir / FAILED).is_file():
-        row["status"] = "failed"
-        try:
-            row["error"] = str(read_json(run_dir / FAILED).get("error", ""))
-        except (ValueError, AttributeError):
-            row["error"] = f"unreadable {run_dir / FAILED}"
-    return row
-
-
-def _reason(exc: Exception) -> str:
-    return str(exc) if isinstance(exc, ValueError) else f"malformed ({exc!r})"
-
-
-def _spec_columns(spec: Any) -> dict[str, Any]:
-    """The config columns of a stored run spec; raises on anything that is not one."""
-    if not isinstance(spec, dict) or not {"kind", "teacher", "seed"} <= set(spec):
-        raise ValueError("not the config.json of a run (needs kind, teacher and seed)")
-    labels, teacher = spec.get("labels", {}), spec["teacher"]
-    row: dict[str, Any] = {
-        "kind": str(spec["kind"]),
-        "env": str(labels.get("env", "")),
-        "teacher": str(labels.get("teacher", teacher.get("name", ""))),
-        "teacher_name": str(teacher.get("name", "")),
-        "seed": _int(spec["seed"], "seed"),
-        "length": _int(spec.get("episodes", 0), "episodes"),
-    }
-    row.update({f"env.{k}": _cell(v) for k, v in spec.get("env", {}).items()})
-    row.update({f"teacher.{k}": _cell(v) for k, v in teacher.get("options", {}).items()})
-    return row
-
-
-def _int(value: Any, key: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ValueError(f"{key} must be an integer, got {value!r}")
-    return value
-
-
-def _summary_columns(summary: Any) -> dict[str, Any]:
-    """The metric columns of a ``summary.json``: numbers as floats, the rest as cells."""
-    if not isinstance(summary, dict):
-        raise ValueError(f"a summary must be a JSON object, got {type(summary).__name__}")
-    numeric = (int, float, str)
-    return {
-        key: float(value) if isinstance(value, numeric) and _is_num(value) else _cell(value)
-        for key, value in summary.items()
-        if key not in _NOT_METRICS
-    }
-
-
-def _is_num(value: Any) -> bool:
-    if isinstance(value, bool):
-        return False
-    try:
-        float(value)
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
-def metric_columns(df) -> list[str]:
-    """The numeric metric columns of a :func:`load_results` frame (``wall_seconds`` last)."""
-    config = {"run", "status", "kind", "env", "teacher", "teacher_name", "seed", "length", "error"}
-    cols = [
-        c
-        for c in df.columns
-        if c not in config
-        and not c.startswith(("env.", "teacher."))
-        and df[c].dtype.kind in "fiu"
-    ]
-    return sorted(cols, key=lambda c: c == "wall_seconds")
-
-
-def aggregate_results(
-    df,
-    by: Sequence[str] = DEFAULT_BY,
-    metrics: Sequence[str] | None = None,
-):
-    """Mean, standard error and count of ``metrics`` over the finished runs, grouped by ``by``.
-
-    Parameters
-    ----------
-    df: a :func:`load_results` frame.
-    by: grouping columns (default ``kind, env, teacher``: one row per configuration, seeds
-        pooled). Any config column works, e.g. ``["env.growth", "teacher.reward_bound"]``.
-    metrics: metric columns (default: every numeric metric but ``wall_seconds`` first, then it).
-
-    Returns a DataFrame with the ``by`` columns, ``n``, ``failed`` (failed runs of the group),
-    then ``<metric>_mean`` and ``<metric>_se`` per metric. Damaged runs (``status`` ``"damaged"``)
-    are in no group; :func:`damaged_runs` lists them.
-    """
-    pd = _pandas()
-    by = list(by)
-    missing = [c for c in by if c not in df.columns]
-    if missing:
-        raise ValueError(
-            f"unknown column(s) {', '.join(missing)} for --by; columns: {', '.join(df.columns)}"
-        )
-    if metrics is None:
-        metrics = metric_columns(df)
-    metrics = list(metrics)
-    bad = [m for m in metrics if m not in df.columns]
-    if bad:
-        raise ValueError(
-            f"unknown metric(s) {', '.join(bad)}; metrics: {', '.join(metric_columns(df))}"
-        )
-    keyed = df[df["status"] != "damaged"].copy()  # reported apart: their keys may be unknown
-    for c in by:  # NaN keys (an option some runs do not set) would drop rows in groupby
-        keyed[c] = keyed[c].astype(object).where(keyed[c].notna(), "")
-    ok = keyed[keyed["status"] == "ok"]
-    try:
-        groups = list(keyed.groupby(by, sort=True, dropna=False))
-    except TypeError:  # keys of mixed types that do not order: keep the order of appearance
-        groups = list(keyed.groupby(by, sort=False, dropna=False))
-    rows = []
-    for key, group in groups:
-        key = key if isinstance(key, tuple) else (key,)
-        done = ok.loc[ok.index.intersection(group.index)]
-        row: dict[str, Any] = dict(zip(by, key, strict=True))
-        row["n"] = len(done)
-        row["failed"] = int((group["status"] == "failed").sum())
-        for m in metrics:
-            values = pd.to_numeric(done[m], errors="coerce").dropna()
-            n = len(values)
-            row[f"{m}_mean"] = float(values.mean()) if n else math.nan
-            row[f"{m}_se"] = float(values.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def damaged_runs(df) -> list[str]:
-    """``"<run>: <error>"`` of every run of a :func:`load_results` frame that cannot be read."""
-    if "error" not in df.columns:
-        return []
-    bad = df[df["status"] == "damaged"]
-    return [f"{run}: {error}" for run, error in zip(bad["run"], bad["error"], strict=True)]
-
-
-def format_table(agg, metrics: Sequence[str], by: Sequence[str]) -> str:
-    """A Markdown table of an :func:`aggregate_results` frame: ``mean ± SE`` per metric."""
-    head = [*by, *[f"{m} (mean ± SE)" for m in metrics], "n", "failed"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(by) + "---:|" * (len(metrics) + 2)]
-    for _, r in agg.iterrows():
-        cells = [str(r[c]) for c in by]
-        for m in metrics:
-            mean, se = r[f"{m}_mean"], r[f"{m}_se"]
-            se_text = "n/a" if math.isnan(se) else f"{se:.2f}"
-            cells.append("n/a" if math.isnan(mean) else f"{mean:.2f} ± {se_text}")
-        cells += [str(int(r["n"])), str(int(r["failed"]))]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+def _is_missing(value: Any) -> bool:
+    return isinstance(value, float) and math.isnan(value)

@@ -8,18 +8,14 @@ runs without a ``summary.json``; runs that failed (``failed.json``) are rerun on
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
-from collections import defaultdict
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from spalp._lock import LOCK, DirectoryLockedError, directory_lock
 from spalp._progress import progress_bar
@@ -40,9 +36,6 @@ __all__ = [
     "LOCK",
     "SweepLockedError",
     "SweepResult",
-    "aggregate",
-    "load_summaries",
-    "markdown_table",
     "run_sweep",
     "sweep_lock",
     "teacher_label",
@@ -330,54 +323,3 @@ def _bar(total: int, initial: int, enabled: bool):
 def _tick(bar) -> None:
     if bar is not None:
         bar.update(1)
-
-
-def load_summaries(
-    sweep_dir: str | Path, damaged: list[str] | None = None
-) -> list[dict[str, Any]]:
-    """Every readable ``summary.json`` below ``sweep_dir`` (recursively).
-
-    An unreadable one raises ``ValueError`` naming it, unless ``damaged`` is given: then it is
-    left out and ``"<path>: <what is wrong>"`` is appended to ``damaged``.
-    """
-    summaries = []
-    for path in sorted(Path(sweep_dir).rglob(SUMMARY)):
-        try:
-            summary = read_json(path)
-            if not isinstance(summary, dict):
-                raise ValueError(f"{path} is not a JSON object")
-        except ValueError as exc:
-            if damaged is None:
-                raise
-            damaged.append(str(exc) if str(path) in str(exc) else f"{path}: {exc}")
-            continue
-        summaries.append(summary)
-    return summaries
-
-
-def aggregate(
-    summaries: Iterable[dict[str, Any]], metric: str = "final_mastered"
-) -> list[dict[str, Any]]:
-    """Mean +- standard error of ``metric`` over seeds, per (env label, teacher label)."""
-    groups: dict[tuple[str, str], list[float]] = defaultdict(list)
-    for s in summaries:
-        labels = s.get("labels", {})
-        groups[(labels.get("env", ""), labels.get("teacher", s.get("teacher", "")))].append(
-            float(s[metric])
-        )
-    rows = []
-    for (env, teacher), values in groups.items():
-        v = np.asarray(values)
-        se = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else math.nan
-        rows.append(
-            {"env": env, "teacher": teacher, "mean": float(v.mean()), "se": se, "n": int(v.size)}
-        )
-    return rows
-
-
-def markdown_table(rows: Sequence[dict[str, Any]], metric_name: str = "% mastered") -> str:
-    lines = [f"| env | teacher | {metric_name} (mean ± SE) | n |", "|---|---|---:|---:|"]
-    for r in rows:
-        se = "n/a" if math.isnan(r["se"]) else f"{r['se']:.2f}"
-        lines.append(f"| {r['env']} | {r['teacher']} | {r['mean']:.2f} ± {se} | {r['n']} |")
-    return "\n".join(lines) + "\n"

@@ -16,6 +16,7 @@ holds files from this list; no other module spells a run file's name:
 ``mixtures.npz``              each fit's mixture and fit window (:mod:`spalp.records.fits`)
 ``teacher_state.npz``         the final teacher (``Teacher.load`` reads it)
 ``sweep.json``                a sweep directory's list of run specs (beside ``runs/``)
+``table.md``                  a sweep directory's results table (``spalp toy`` / ``sweep``)
 ``checkpoints/``              ``model_<step>.zip``, ``teacher_<step>.npz``, ``state_<step>.json``,
                               ``replay_buffer_<step>.pkl``, ``latest.json``
 ============================  ===============================================================
@@ -56,6 +57,7 @@ __all__ = [
     "SPEC",
     "SUMMARY",
     "SWEEP",
+    "TABLE",
     "TEACHER_STATE",
     "RecordsFormatError",
     "check_format",
@@ -71,6 +73,7 @@ __all__ = [
 
 FORMAT = "format.json"
 SWEEP = "sweep.json"
+TABLE = "table.md"
 SPEC = "config.json"
 SETTINGS = "run.json"
 SUMMARY = "summary.json"

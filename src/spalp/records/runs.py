@@ -58,6 +58,7 @@ class RunRecord:
     spec: the parsed ``config.json`` / ``run.json``.
     summary: the parsed ``summary.json``, or ``None`` while the run is unfinished.
     format_version: the records format of the directory (0: written before ``format.json``).
+    failed, error: whether the last attempt raised (``failed.json``, no summary), and its error.
     """
 
     path: Path
@@ -72,6 +73,7 @@ class RunRecord:
     summary: dict[str, Any] | None = None
     format_version: int = 0
     failed: bool = False
+    error: str = ""
     options: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -149,7 +151,18 @@ def read_run(path: str | os.PathLike[str]) -> RunRecord:
     if (p / SUMMARY).is_file():
         record.summary = _object(p / SUMMARY)
     record.failed = record.summary is None and (p / FAILED).is_file()
+    if record.failed:
+        record.error = _failure(p / FAILED)
     return record
+
+
+def _failure(path: Path) -> str:
+    """The error message of a ``failed.json`` (or what is wrong with the file)."""
+    try:
+        data = read_json(path)
+    except ValueError:
+        return f"unreadable {path}"
+    return str(data.get("error", "")) if isinstance(data, dict) else f"malformed {path}"
 
 
 def _object(path: Path) -> dict[str, Any]:

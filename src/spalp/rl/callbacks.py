@@ -10,38 +10,35 @@
   ``eval/catch_rate_target`` ... for ball catching), appends the CSV row and then triggers its
   child callback (the checkpoint), so a checkpoint always follows its evaluation row.
 - :class:`ProgressBarCallback`: a tqdm bar with steps/s, episodes and the latest evaluation.
-- :class:`MixtureSnapshotCallback`: the teacher's mixture and fit window after every fit, in
-  ``mixtures.npz`` (the layout ``spalp plot`` reads).
+- :class:`FitLogCallback`: every teacher fit in the run's ``fits.csv`` and ``mixtures.npz``
+  (:mod:`spalp.records.fits`, the files ``spalp plot`` reads).
 """
 
 from __future__ import annotations
 
-import json
 import os
-import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
-from spalp._atomic import atomic_write_text
+from spalp.records import LATEST, FitLog, checkpoint_file, checkpoint_steps, read_json, write_json
 from spalp.rl.evaluation import EvaluationLog, EvaluationResult, RateLog, SuccessEvaluation
+from spalp.teachers import FitRecord, Teacher
+
+if TYPE_CHECKING:
+    from spalp.rl.vec import CurriculumVecEnv
 
 __all__ = [
     "CurriculumCheckpointCallback",
-    "MixtureSnapshotCallback",
+    "FitLogCallback",
     "ProgressBarCallback",
     "TeacherLoggerCallback",
     "TestSetEvalCallback",
     "latest_checkpoint",
 ]
 
-LATEST = "latest.json"
-
-
-def _write_json(path: Path, data: dict[str, Any]) -> None:
-    atomic_write_text(path, json.dumps(data, indent=1))
 
 
 def latest_checkpoint(save_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
@@ -50,8 +47,8 @@ def latest_checkpoint(save_dir: str | os.PathLike[str]) -> dict[str, Any] | None
     latest = save_dir / LATEST
     if not latest.is_file():
         return None
-    pointer = json.loads(latest.read_text(encoding="utf-8"))
-    state = json.loads((save_dir / pointer["state"]).read_text(encoding="utf-8"))
+    pointer = read_json(latest)
+    state = read_json(save_dir / pointer["state"])
     for key in ("model", "teacher", "replay_buffer"):
         if state.get(key):
             state[key] = str(save_dir / state[key])
@@ -74,7 +71,7 @@ class TeacherLoggerCallback(BaseCallback):
         Logger key prefix of the teacher's metrics.
     """
 
-    def __init__(self, teacher: Any, curriculum: Any = None, prefix: str = "teacher/"):
+    def __init__(self, teacher: Teacher, curriculum: Any = None, prefix: str = "teacher/"):
         super().__init__()
         self.teacher, self.curriculum, self.prefix = teacher, curriculum, prefix
 
@@ -126,8 +123,8 @@ class CurriculumCheckpointCallback(BaseCallback):
     def __init__(
         self,
         save_dir: str | os.PathLike[str],
-        teacher: Any,
-        curriculum: Any = None,
+        teacher: Teacher,
+        curriculum: CurriculumVecEnv | None = None,
         *,
         save_freq: int | None = None,
         keep_models: int = 0,
@@ -159,12 +156,12 @@ class CurriculumCheckpointCallback(BaseCallback):
         """Write a checkpoint at env step ``step``; returns the state file's path."""
         d = self.save_dir
         d.mkdir(parents=True, exist_ok=True)
-        model_name, teacher_name = f"model_{step}.zip", f"teacher_{step}.npz"
+        model_name, teacher_name = checkpoint_file("model", step), checkpoint_file("teacher", step)
         self.model.save(d / model_name)
         self.teacher.save(d / teacher_name)
         buffer_name = None
         if self.save_replay_buffer:
-            buffer_name = f"replay_buffer_{step}.pkl"
+            buffer_name = checkpoint_file("replay_buffer", step)
             self.model.save_replay_buffer(d / buffer_name)
         state = {
             "step": int(step),
@@ -175,24 +172,19 @@ class CurriculumCheckpointCallback(BaseCallback):
             "curriculum": self.curriculum.state_dict() if self.curriculum is not None else None,
             **self.extra,
         }
-        state_path = d / f"state_{step}.json"
-        _write_json(state_path, state)
-        _write_json(d / LATEST, {"step": int(step), "state": state_path.name})
+        state_path = d / checkpoint_file("state", step)
+        write_json(state_path, state)
+        write_json(d / LATEST, {"step": int(step), "state": state_path.name})
         self.last_saved_step = int(step)
         self._prune(step)
         return state_path
 
     def _prune(self, step: int) -> None:
-        def steps(pattern: str) -> list[tuple[int, Path]]:
-            rx = re.compile(pattern)
-            found = [(rx.fullmatch(p.name), p) for p in self.save_dir.iterdir()]
-            return sorted((int(m.group(1)), p) for m, p in found if m)
-
         if self.keep_models > 0:
-            for s, p in steps(r"model_(\d+)\.zip")[: -self.keep_models]:
+            for s, p in checkpoint_steps(self.save_dir, "model")[: -self.keep_models]:
                 if s != step:
                     p.unlink(missing_ok=True)
-        for s, p in steps(r"replay_buffer_(\d+)\.pkl"):
+        for s, p in checkpoint_steps(self.save_dir, "replay_buffer"):
             if s != step:
                 p.unlink(missing_ok=True)
 
@@ -278,7 +270,7 @@ class ProgressBarCallback(BaseCallback):
         total: int,
         initial: int = 0,
         evaluation: TestSetEvalCallback | None = None,
-        teacher: Any = None,
+        teacher: Teacher | None = None,
     ):
         super().__init__()
         self.total, self.initial = int(total), int(initial)
@@ -313,89 +305,46 @@ class ProgressBarCallback(BaseCallback):
             self.bar.close()
 
 
-class MixtureSnapshotCallback(BaseCallback):
-    """Keep every teacher fit's mixture and fit window in ``mixtures.npz`` (for ``spalp plot``).
+class FitLogCallback(BaseCallback):
+    """The run's fit log: ``fits.csv`` and ``mixtures.npz`` from every fit the teacher makes.
 
-    At each step, a grown ``len(teacher.fits_)`` means the teacher has refitted: its new mixture
-    (``gmm_``) and the fit window (tasks in unit-cube coordinates and the ALP the teacher fitted,
-    rebuilt by :func:`spalp.experiments.plots.fit_window`, equal to ``window_alps()`` at the fit)
-    are added, and the whole file is rewritten atomically. Layout (the toy runner's):
-    ``fit_episodes`` (n,) int64, ``fit_steps`` (n,) int64 (env step at which it was seen),
-    ``fit{i}_weights`` (k,), ``fit{i}_means`` (k, d + 1), ``fit{i}_covariances`` (k, d + 1, d + 1),
-    ``fit{i}_X`` (w, d + 1), ``task_low`` / ``task_high`` (d,). Only the last fit's mixture is
-    kept by a teacher, so of several fits seen in one step only the newest is stored.
-
-    On a resumed run the snapshots of fits up to the checkpoint's last fit are kept and the later
-    ones (to be redone) dropped. A teacher without ``fits_`` (random) makes this a no-op.
+    It listens to the teacher's fits (:meth:`spalp.teachers.Teacher.add_fit_listener`) and writes
+    each :class:`~spalp.teachers.FitRecord` through :class:`spalp.records.FitLog`, the same writer
+    as the toy runs' (layout in :mod:`spalp.records.fits`); ``fits.csv`` gets a ``step`` column
+    (the env step at which the fit happened). Both files are rewritten at each fit. On a resumed
+    run the stored fits the restored teacher had made are kept and the later ones (to be made
+    again) dropped. A teacher that never fits (random) writes an empty log.
 
     Parameters
     ----------
-    path:
-        The ``mixtures.npz`` file to write (``RUN_DIR/mixtures.npz``).
-    teacher:
-        The teacher being trained.
+    run_dir: the run directory.
+    teacher: the teacher being trained (restored from its checkpoint when resuming).
     """
 
-    def __init__(self, path: str | os.PathLike[str], teacher: Any):
+    def __init__(self, run_dir: str | os.PathLike[str], teacher: Teacher):
         super().__init__()
-        self.path, self.teacher = Path(path), teacher
-        self.snapshots: dict[str, Any] = {}
-        self.fit_episodes: list[int] = []
-        self.fit_steps: list[int] = []
-        self.n_fits_seen = 0
-        self.active = getattr(teacher, "fits_", None) is not None
-        if self.active:
-            self._load_existing()
+        self.teacher = teacher
+        self.log = FitLog(run_dir, teacher.task_space)
+        self.log.resume(teacher.n_episodes_)
+        teacher.add_fit_listener(self._on_fit)
 
-    def _load_existing(self) -> None:
-        """Keep the stored snapshots that the (resumed) teacher's fits still account for."""
-        import numpy as np
+    def _on_fit(self, record: FitRecord) -> None:
+        self.log(record)
+        step = self.model.num_timesteps if self.model is not None else 0
+        self.log.rows[-1]["step"] = float(step)
+        self.log.flush()
 
-        fits = self.teacher.fits_
-        self.n_fits_seen = len(fits)
-        if not self.path.is_file():
-            return
-        last = int(fits[-1]["episode"]) if fits else -1
-        with np.load(self.path) as npz:
-            data = {k: npz[k] for k in npz.files}
-        episodes = [int(e) for e in data.get("fit_episodes", [])]
-        steps = [int(s) for s in data.get("fit_steps", [-1] * len(episodes))]
-        for i, (e, s) in enumerate(zip(episodes, steps, strict=True)):
-            if e > last:
-                break
-            for key in ("weights", "means", "covariances", "X"):
-                name = f"fit{i}_{key}"
-                if name in data:
-                    self.snapshots[name] = data[name]
-            self.fit_episodes.append(e)
-            self.fit_steps.append(s)
+    def _on_training_start(self) -> None:
+        self.log.flush()  # a resumed run drops the fits it will make again at once
 
     def _on_step(self) -> bool:
-        if self.active and len(self.teacher.fits_) > self.n_fits_seen:
-            self.n_fits_seen = len(self.teacher.fits_)
-            self.snapshot()
         return True
 
-    def snapshot(self) -> Path:
-        """Add the teacher's last fit and rewrite the file; returns its path."""
-        import io
+    def _on_training_end(self) -> None:
+        self.teacher.remove_fit_listener(self._on_fit)
+        self.log.flush()
 
-        import numpy as np
 
-        from spalp._atomic import atomic_write_bytes
-        from spalp.experiments.plots import snapshot_arrays
-
-        i = len(self.fit_episodes)
-        snapshot_arrays(self.teacher, self.snapshots, i)
-        self.fit_episodes.append(int(self.teacher.fits_[-1]["episode"]))
-        self.fit_steps.append(int(self.num_timesteps))
-        data = {
-            **self.snapshots,
-            "fit_episodes": np.asarray(self.fit_episodes, dtype=np.int64),
-            "fit_steps": np.asarray(self.fit_steps, dtype=np.int64),
-            "task_low": np.asarray(self.teacher.task_space.low, dtype=np.float64),
-            "task_high": np.asarray(self.teacher.task_space.high, dtype=np.float64),
-        }
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **data)
-        return atomic_write_bytes(self.path, buf.getvalue())
+def MixtureSnapshotCallback(path: str | os.PathLike[str], teacher: Teacher) -> FitLogCallback:
+    """Transitional: :class:`FitLogCallback` of the run directory holding ``path``."""
+    return FitLogCallback(Path(path).parent, teacher)
