@@ -42,6 +42,7 @@ __all__ = [
     "SEEDS",
     "STEPS",
     "Field",
+    "check_int",
     "check_table",
     "check_value",
     "flag_type",
@@ -240,6 +241,16 @@ def _check_one(value: Any, spec: Field, name: str, whole: Any, index: int | None
         except ValueError as exc:
             raise ValueError(f"{name}: {exc}") from None
     return value
+
+
+def check_int(name: str, value: Any, *, ge: int = 1, le: int | None = None) -> int:
+    """``value`` as an ``int`` if it is an integer (not a bool, not a float) in ``[ge, le]``.
+
+    The one integer check of the library's own arguments (counts, sizes, seeds); raises
+    ``ValueError`` saying what ``name`` allows, e.g. ``fit_rate must be a positive integer, got
+    0``. numpy integers are accepted.
+    """
+    return check_value(value, Field(int, ge=ge, le=le), name)
 
 
 def key_name(where: str, section: str, key: Any) -> str:

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from spalp.schema import check_int
+
 __all__ = ["TaskSpace"]
 
 # Tasks this far outside the bounds (relative to the width of the box) are accepted and clipped:
@@ -89,9 +91,8 @@ class TaskSpace:
     @classmethod
     def unit(cls, dim: int, names: Sequence[str] | None = None) -> TaskSpace:
         """The unit cube ``[0, 1]^dim``."""
-        if int(dim) != dim or dim < 1:
-            raise ValueError(f"dim must be a positive integer, got {dim!r}")
-        return cls(np.zeros(int(dim)), np.ones(int(dim)), names=names)
+        dim = check_int("dim", dim, ge=1)
+        return cls(np.zeros(dim), np.ones(dim), names=names)
 
     # ------------------------------------------------------------------ validation
     def check(self, task: ArrayLike, *, what: str = "task") -> np.ndarray:

@@ -38,6 +38,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike
 
+from spalp.schema import check_int
 from spalp.tasks import TaskSpace
 
 __all__ = [
@@ -107,8 +108,7 @@ _ASSET = "ball_catching.xml"
 def _sample_clipped_gaussian(
     rng: np.random.Generator, mean: np.ndarray, var: np.ndarray, n: int | None
 ) -> np.ndarray:
-    if n is not None and (int(n) != n or n < 0):
-        raise ValueError(f"n must be a non-negative integer or None, got {n!r}")
+    n = None if n is None else check_int("n", n, ge=0)
     shape = (TASK_SPACE.dim,) if n is None else (int(n), TASK_SPACE.dim)
     samples = mean + np.sqrt(var) * rng.standard_normal(shape)
     return np.clip(samples, TASK_SPACE.low, TASK_SPACE.high)
@@ -196,10 +196,7 @@ class BallCatchingEnv(gymnasium.Env):
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
                 f"got {render_mode!r}"
             )
-        if int(max_episode_steps) != max_episode_steps or max_episode_steps < 1:
-            raise ValueError(
-                f"max_episode_steps must be a positive integer, got {max_episode_steps!r}"
-            )
+        max_episode_steps = check_int("max_episode_steps", max_episode_steps, ge=1)
         self.render_mode = render_mode
         self.observe_task = bool(observe_task)
         self.ball_only = bool(ball_only)

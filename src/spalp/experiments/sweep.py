@@ -30,6 +30,7 @@ from spalp.experiments.runs import (
     run_dir_under,
 )
 from spalp.records import SPEC, SWEEP, read_json, teacher_label, write_json
+from spalp.schema import check_int
 
 __all__ = [
     "BACKENDS",
@@ -153,8 +154,8 @@ def run_sweep(
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     resources = _check_resources(resources)
-    if jobs is not None and (isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1):
-        raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
+    if jobs is not None:
+        jobs = check_int("jobs", jobs, ge=1)
     out = Path(out)
     specs = list(specs)
     paths = [spec.relpath for spec in specs]

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
+from spalp.schema import check_int
+
 __all__ = ["GMMFit", "fit_gmm_candidates"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -94,11 +96,7 @@ class GMMFit:
 
 
 def _check_int(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if int(value) < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+    return check_int(name, value, ge=minimum)
 
 
 def _check_inputs(

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from spalp.schema import check_int
 from spalp.tasks import TaskSpace
 from spalp.teachers._checks import get_bool, get_float_array, get_int, get_real, mixture_problem
 from spalp.teachers._gmm import BACKENDS, COVARIANCE_TYPES, CRITERIA, Mixture, fit_best_mixture
@@ -39,9 +40,7 @@ _GMM_KEYS = ("gmm_weights", "gmm_means", "gmm_covariances", "gmm_scores")
 
 
 def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
+    return check_int(name, value, ge=1)
 
 
 @register("alp-gmm", "alpgmm", "alp_gmm")
