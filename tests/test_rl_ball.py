@@ -34,12 +34,8 @@ from spalp.rl.evaluation import (  # noqa: E402
     sac_predictor,
 )
 from spalp.rl.profiles import BALL_CATCHING_RETURN_RANGE, get_profile  # noqa: E402
-from spalp.rl.train import (  # noqa: E402
-    _make_teacher,
-    _sac_kwargs,
-    _teacher_options,
-    init_hold_position,
-)
+from spalp.rl.sac import init_hold_position, sac_kwargs  # noqa: E402
+from spalp.rl.teachers import make_teacher, teacher_options  # noqa: E402
 
 COLUMNS = [
     "step", "catch_rate_target", "catch_rate_uniform", "mean_return_target", "mean_return_uniform",
@@ -60,7 +56,7 @@ n_tasks = 4
 def fresh_model(profile, seed: int = 0) -> SAC:
     cfg = resolve_config(profile.sac, {"sac": {"device": "cpu"}})
     env = gym.make(profile.env_id)
-    return SAC("MlpPolicy", env, seed=seed, device="cpu", **_sac_kwargs(cfg, 1))
+    return SAC("MlpPolicy", env, seed=seed, device="cpu", **sac_kwargs(cfg, 1))
 
 
 # ---------------------------------------------------------------------- profile and test sets
@@ -82,19 +78,19 @@ def test_profile_lookup_and_defaults():
 def test_teacher_options():
     profile = get_profile("ball-catching")
     cfg = resolve_config(profile.sac)
-    spalp_opts = _teacher_options(profile, "spalp", None, cfg)
+    spalp_opts = teacher_options(profile, "spalp", None, cfg)
     assert spalp_opts["fit_rate"] == 200 and spalp_opts["reward_bound"] == -0.1
     assert spalp_opts["reward_range"] == (-35.0, 95.0)
-    assert _teacher_options(profile, "spalp", -0.2, cfg)["reward_bound"] == -0.2
-    alp = _teacher_options(profile, "alp-gmm", None, cfg)
+    assert teacher_options(profile, "spalp", -0.2, cfg)["reward_bound"] == -0.2
+    alp = teacher_options(profile, "alp-gmm", None, cfg)
     assert alp["fit_rate"] == 200 and "random_ratio" not in alp and "max_history" not in alp
     # The original's other ALP-GMM settings are options (documented in docs/ball_catching.md).
     original = {"teacher": {"alp-gmm": {"random_ratio": 0.3, "max_history": 1000}}}
-    alp = _teacher_options(profile, "alp-gmm", None, resolve_config(profile.sac, original))
+    alp = teacher_options(profile, "alp-gmm", None, resolve_config(profile.sac, original))
     assert alp["random_ratio"] == 0.3 and alp["max_history"] == 1000 and alp["fit_rate"] == 200
-    teacher = _make_teacher(profile, "alp-gmm", alp, seed=0)
+    teacher = make_teacher(profile, "alp-gmm", alp, seed=0)
     assert teacher.random_ratio == 0.3 and teacher.fit_rate == 200
-    assert "fit_rate" not in _teacher_options(profile, "random", None, cfg)
+    assert "fit_rate" not in teacher_options(profile, "random", None, cfg)
 
 
 def test_evaluation_deterministic_option():
@@ -158,7 +154,7 @@ def test_success_evaluation_of_holding_still():
     assert results["target"].successes is not None and not results["target"].mastered.any()
     ev = SuccessEvaluation(results, prefix="catch_rate")
     assert ev.rates()["catch_rate_easy"] > 50.0  # holding still catches most easy throws
-    assert ev.percent_mastered == results["target"].success_rate
+    assert ev.success_rate == results["target"].success_rate
     assert list(ev.scalars()) == [
         "catch_rate_target", "catch_rate_easy", "mean_return_target", "mean_return_easy",
     ]  # fmt: skip
@@ -219,7 +215,11 @@ def test_smoke_training_and_evaluate(tmp_path, capsys):
 
     capsys.readouterr()
     assert rl_cli("evaluate", str(out)) == 0
-    assert "% mastered (" in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert "step 300 (newest checkpoint): catch rate (target) " in printed.out
+    assert "/4 episodes)" in printed.out
+    assert "catch rate (uniform) " in printed.out and "mastered" not in printed.out
+    assert "evaluating target" in printed.err and "evaluating uniform" in printed.err
     with (out / "reevaluation.csv").open(newline="") as f:
         reader = csv.DictReader(f)
         again = list(reader)

@@ -326,20 +326,20 @@ def test_train_refuses_unknown_env_key_and_existing_run(tmp_path, capsys):
 
 
 def test_teacher_options_layering():
-    from spalp.rl.train import _teacher_options
+    from spalp.rl.teachers import teacher_options
 
     profile = get_profile("stump-tracks")
     cfg = resolve_config(profile.sac, {"teacher": {"fit_rate": 50, "alp-gmm": {"fit_rate": 70}}})
-    spalp_opts = _teacher_options(profile, "spalp", None, cfg)
+    spalp_opts = teacher_options(profile, "spalp", None, cfg)
     assert spalp_opts["reward_bound"] == -0.1  # the profile's (paper's) walker setting
     assert spalp_opts["fit_rate"] == 50 and spalp_opts["reward_range"] == (-150.0, 350.0)
-    assert _teacher_options(profile, "spalp", -0.3, cfg)["reward_bound"] == -0.3
-    assert _teacher_options(profile, "alp-gmm", None, cfg)["fit_rate"] == 70
+    assert teacher_options(profile, "spalp", -0.3, cfg)["reward_bound"] == -0.3
+    assert teacher_options(profile, "alp-gmm", None, cfg)["fit_rate"] == 70
     random_cfg = resolve_config(profile.sac, {"teacher": {"alp-gmm": {"fit_rate": 70}}})
-    assert _teacher_options(profile, "random", None, random_cfg) == {}
+    assert teacher_options(profile, "random", None, random_cfg) == {}
     bad = resolve_config(profile.sac, {"teacher": {"goalgan": {"x": 1}}})
     with pytest.raises(ValueError, match=r"\[teacher.goalgan\] names no teacher"):
-        _teacher_options(profile, "random", None, bad)
+        teacher_options(profile, "random", None, bad)
 
 
 def test_bad_teacher_option_leaves_no_run(tmp_path, capsys):

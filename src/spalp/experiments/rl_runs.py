@@ -27,9 +27,12 @@ import copy
 import csv
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spalp.experiments.runs import RunSpec, register_run_kind
+
+if TYPE_CHECKING:
+    from spalp.rl.profiles import TrainingProfile
 
 __all__ = ["RL_KINDS", "RL_OPTION_KEYS", "check_rl_spec", "rl_summary", "run_rl", "train_kwargs"]
 
@@ -86,10 +89,11 @@ def check_rl_spec(spec: RunSpec, *, validate_config: bool = True) -> None:
             f"unknown env option(s) {', '.join(sorted(unknown))} for a {spec.kind} run; "
             f"allowed: {', '.join(RL_ENV_KEYS)} (the training config's [env] section)"
         )
+    from spalp.rl.config import TRAIN_ARGS
+    from spalp.schema import check_value
+
     for key in ("eval_every", "n_envs"):
-        value = spec.options.get(key, 1)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"{key} must be a positive integer, got {value!r}")
+        check_value(spec.options.get(key, 1), TRAIN_ARGS[key], key)
     if spec.options.get("vec_env", "dummy") not in ("dummy", "subproc"):
         raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {spec.options['vec_env']!r}")
     config = spec.options.get("config", {})
@@ -112,20 +116,21 @@ def check_rl_spec(spec: RunSpec, *, validate_config: bool = True) -> None:
         _check_teacher(profile, kwargs, resolve_config(profile.sac, user))
 
 
-def _check_teacher(profile: Any, kwargs: dict[str, Any], cfg: dict[str, Any]) -> None:
+def _check_teacher(
+    profile: TrainingProfile, kwargs: dict[str, Any], cfg: dict[str, Any]
+) -> None:
     """Build the run's teacher as the training will, so bad options fail before the sweep."""
-    try:
-        from spalp.rl.train import _make_teacher, _teacher_options
-    except ImportError:  # the training module moved: its own checks run at the start of the run
-        return
-    options = _teacher_options(profile, kwargs["teacher_name"], kwargs["reward_bound"], cfg)
-    _make_teacher(profile, kwargs["teacher_name"], options, kwargs["seed"])
+    from spalp.rl.teachers import make_teacher, teacher_options
+
+    options = teacher_options(profile, kwargs["teacher_name"], kwargs["reward_bound"], cfg)
+    make_teacher(profile, kwargs["teacher_name"], options, kwargs["seed"])
 
 
 def run_rl(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str, Any]:
     """Train (or resume training) the run of ``spec`` in ``run_dir/train``; return its metrics."""
     try:
-        from spalp.rl.train import RUN_FILE, train
+        from spalp.rl.run_files import RUN_FILE
+        from spalp.rl.train import train
     except ImportError as exc:  # spalp.rl or its extra is missing
         raise RuntimeError(
             f"{spec.kind} runs need spalp.rl and the 'rl' extra (pip install 'spalp-rl[rl]'): {exc}"

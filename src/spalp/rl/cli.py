@@ -9,15 +9,22 @@ The main ``spalp`` command hooks them in with::
     sys.exit(args.func(args))
 
 Each handler returns an exit code: 0 on success, 2 on bad input (the message goes to stderr).
+``spalp train`` prints the warnings about futile settings (:mod:`spalp.rl.preflight`) as
+``spalp train: warning: ...`` before training, and the final evaluation when done; ``spalp
+evaluate`` shows each test set's progress and prints the result.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from spalp.rl.config import TRAIN_ARGS
+from spalp.rl.sac import TORCH_THREADS
 from spalp.schema import OUT, flag_type
 
 __all__ = ["add_evaluate_parser", "add_train_parser", "run_evaluate", "run_train"]
@@ -65,6 +72,11 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="TOML / YAML / JSON config file")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
+    p.add_argument(
+        "--torch-threads", type=flag_type(TORCH_THREADS, "torch_threads"), default=1,
+        metavar="N", help="torch threads while training (default 1: faster for these small "
+        "networks, and fair to other runs on the machine)",
+    )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
     return p
@@ -80,48 +92,76 @@ def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("run_dir", help="a directory written by 'spalp train'")
     p.add_argument("--n-tasks", type=_arg("n_tasks"), default=None, help="first N test tasks only")
+    p.add_argument("--no-progress", action="store_true", help="no per-test-set progress")
     p.set_defaults(func=run_evaluate)
     return p
 
 
+@contextmanager
+def _printed_setup_warnings(command: str) -> Iterator[None]:
+    """Print each :class:`~spalp.rl.preflight.TrainingSetupWarning` as ``spalp CMD: warning: ...``.
+
+    Other warnings are shown as Python shows them.
+    """
+    from spalp.rl.preflight import TrainingSetupWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", TrainingSetupWarning)
+        show = warnings.showwarning
+
+        def showwarning(message: Any, category: type[Warning], *args: Any, **kw: Any) -> None:
+            if issubclass(category, TrainingSetupWarning):
+                print(f"spalp {command}: warning: {message}", file=sys.stderr, flush=True)
+            else:
+                show(message, category, *args, **kw)
+
+        warnings.showwarning = showwarning
+        yield
+
+
 def run_train(args: argparse.Namespace) -> int:
-    """Handler of ``spalp train``."""
+    """Handler of ``spalp train``: train, then print the final evaluation and the run directory."""
+    from spalp.rl.reevaluate import last_evaluation
     from spalp.rl.train import train
 
     try:
-        run_dir = train(
-            args.env,
-            args.teacher,
-            steps=args.steps,
-            eval_every=args.eval_every,
-            n_envs=args.n_envs,
-            seed=args.seed,
-            out=args.out,
-            reward_bound=args.reward_bound,
-            config=args.config,
-            resume=args.resume,
-            vec_env=args.vec_env,
-            progress=not args.no_progress,
-        )
+        with _printed_setup_warnings("train"):
+            run_dir = train(
+                args.env,
+                args.teacher,
+                steps=args.steps,
+                eval_every=args.eval_every,
+                n_envs=args.n_envs,
+                seed=args.seed,
+                out=args.out,
+                reward_bound=args.reward_bound,
+                config=args.config,
+                resume=args.resume,
+                vec_env=args.vec_env,
+                progress=not args.no_progress,
+                torch_threads=args.torch_threads,
+            )
     except (ValueError, FileNotFoundError) as exc:
         print(f"spalp train: error: {exc}", file=sys.stderr)
         return 2
+    final = last_evaluation(run_dir)
+    if final is not None:
+        print(f"final evaluation (step {final[0]}): {final[1]}")
     print(f"run directory: {run_dir}")
     return 0
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    """Handler of ``spalp evaluate``."""
-    from spalp.rl.train import evaluate
+    """Handler of ``spalp evaluate``: progress per test set (stderr), then the result line."""
+    from spalp.rl.reevaluate import evaluate_run
 
+    progress = not args.no_progress
+    if progress:
+        print(f"evaluating the newest checkpoint of {args.run_dir}", file=sys.stderr, flush=True)
     try:
-        result = evaluate(args.run_dir, n_tasks=args.n_tasks)
+        step, result = evaluate_run(args.run_dir, n_tasks=args.n_tasks, progress=progress)
     except (ValueError, FileNotFoundError) as exc:
         print(f"spalp evaluate: error: {exc}", file=sys.stderr)
         return 2
-    n = int(result.mastered.sum())
-    print(
-        f"{result.percent_mastered:.1f}% mastered ({n}/{result.mastered.size} test tasks), "
-        f"mean return {result.returns.mean():.1f}"
-    )
+    print(f"step {step} (newest checkpoint): {result.summary()}")
     return 0

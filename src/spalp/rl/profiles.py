@@ -51,7 +51,7 @@ class TrainingProfile:
         ``reward_range`` option of teachers that take one (ALP-GMM, SPALP).
     test_set:
         ``"mastery"`` metric: file name in ``spalp/data`` of the fixed test set (see
-        :mod:`spalp.rl.evaluation`).
+        :mod:`spalp.rl.test_sets`).
     mastery_threshold:
         ``"mastery"`` metric: a test task is mastered when its episode's return is strictly above
         this.
@@ -70,13 +70,14 @@ class TrainingProfile:
         ``"success"`` metric: ``{set name: file name in spalp/data}``, the first being the main set
         (the one ``spalp evaluate`` summarises).
     rate_name:
-        ``"success"`` metric: prefix of the rate columns (``catch_rate`` -> ``catch_rate_target``).
+        ``"success"`` metric: prefix of the rate columns (``catch_rate`` -> ``catch_rate_target``),
+        and in words the rate's name in texts (``catch rate (target) 25.0%``).
     deterministic_eval:
         Evaluate with the mean action (True) or sample actions from the policy (False); the config's
         ``[evaluation] deterministic`` overrides it.
     hold_position_init:
         Zero the actor's mean output layer after building SAC, so that the initial policy's mean
-        action is exactly 0 for every observation (:func:`spalp.rl.train.init_hold_position`). For
+        action is exactly 0 for every observation (:func:`spalp.rl.sac.init_hold_position`). For
         envs whose zero action means "hold position" and whose action box is symmetric.
     """
 

@@ -1,0 +1,96 @@
+"""A run's evaluation: its profile's metric on its test sets, and the CSV log of the results.
+
+``"mastery"`` (the walker): an :class:`~spalp.rl.metrics.EvaluationResult` on the profile's test
+set, logged by an :class:`~spalp.rl.eval_logs.EvaluationLog`. ``"success"`` (ball catching): a
+:class:`~spalp.rl.metrics.SuccessEvaluation` over the profile's named test sets, logged by a
+:class:`~spalp.rl.eval_logs.RateLog`. Stochastic evaluations draw their action noise from
+``numpy.random.default_rng([evaluation] seed)``, fresh at every evaluation, one stream over all
+sets in order.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from spalp.rl.environment import env_kwargs, make_env
+from spalp.rl.eval_logs import EvaluationLog, RateLog
+from spalp.rl.metrics import EvaluationResult, SuccessEvaluation
+from spalp.rl.profiles import TrainingProfile
+from spalp.rl.rollouts import Predict, evaluate_tasks, sac_predictor
+from spalp.rl.test_sets import first_tasks
+
+if TYPE_CHECKING:
+    from stable_baselines3 import SAC
+
+__all__ = ["Evaluator"]
+
+#: Episodes run side by side on each metric's test sets.
+_BATCH = {"mastery": 50, "success": 100}
+
+
+class Evaluator:
+    """``evaluator(model)`` evaluates an SB3 SAC model; ``evaluator.log(path)`` opens its CSV.
+
+    Parameters
+    ----------
+    profile:
+        The training profile (metric, test sets, threshold, deterministic or sampled actions).
+    cfg:
+        The resolved training config (its ``[evaluation]`` and ``[env]`` sections are used).
+    progress:
+        Show each test set's finished episodes (``evaluating target: 12/200 tasks``).
+    """
+
+    def __init__(self, profile: TrainingProfile, cfg: dict[str, Any], *, progress: bool = False):
+        ev = cfg["evaluation"]
+        self.profile, self.progress = profile, progress
+        self.env_kwargs = env_kwargs(cfg, profile, evaluation=True)
+        self.seed: int = ev["seed"]
+        det = ev["deterministic"]
+        self.deterministic: bool = profile.deterministic_eval if det is None else det
+        n = ev["n_tasks"]
+        if profile.metric == "mastery":
+            self.sets = {"test": first_tasks(profile.test_set, n, profile.name)}
+            threshold = ev["threshold"]
+            self.threshold = profile.mastery_threshold if threshold is None else float(threshold)
+        else:
+            self.sets = {
+                key: first_tasks(name, n, profile.name) for key, name in profile.test_sets.items()
+            }
+            self.threshold = None
+
+    def predictor(self, model: SAC) -> Predict:
+        """The policy of ``model`` as ``predict(obs) -> actions`` (fresh noise generator)."""
+        rng = None if self.deterministic else np.random.default_rng(self.seed)
+        return sac_predictor(model, deterministic=self.deterministic, rng=rng)
+
+    def run_set(self, predict: Predict, name: str) -> EvaluationResult:
+        """One episode per task of test set ``name``."""
+        desc = "evaluating" if self.profile.metric == "mastery" else f"evaluating {name}"
+        return evaluate_tasks(
+            predict,
+            lambda: make_env(self.profile, self.env_kwargs),
+            self.sets[name],
+            threshold=self.threshold,
+            seed=self.seed,
+            batch=_BATCH[self.profile.metric],
+            progress=self.progress,
+            desc=desc,
+        )
+
+    def __call__(self, model: SAC) -> EvaluationResult | SuccessEvaluation:
+        """Evaluate ``model`` on every test set."""
+        predict = self.predictor(model)  # one noise stream over all sets, in order
+        if self.profile.metric == "mastery":
+            return self.run_set(predict, "test")
+        results = {name: self.run_set(predict, name) for name in self.sets}
+        return SuccessEvaluation(results, prefix=self.profile.rate_name)
+
+    def log(self, path: str | os.PathLike[str]) -> EvaluationLog | RateLog:
+        """The CSV log of this evaluation's results at ``path``."""
+        if self.profile.metric == "mastery":
+            return EvaluationLog(path, len(self.sets["test"]))
+        return RateLog(path, list(self.sets), prefix=self.profile.rate_name)

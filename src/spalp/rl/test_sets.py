@@ -1,0 +1,78 @@
+"""The fixed test sets: drawing them, reading them from ``spalp/data``, taking their first tasks.
+
+The Stump Tracks test set (``spalp/data/stump_tracks_test_set.json``) holds 50 tasks drawn
+uniformly over ``[0, 3] x [0, 6]`` by :func:`draw_test_set` with seed :data:`STUMP_TRACKS_SEED`
+(``numpy.random.default_rng(seed).random((50, 2))`` mapped to the box, height first then spacing
+in each row); ``scripts/make_test_set.py`` regenerates it.
+
+Ball catching has two sets of 200 contexts each:
+
+- ``ball_catching_target_test_set.json``: drawn from the target distribution mu(c) by
+  ``spalp.envs.ball_catching.sample_target_context(numpy.random.default_rng(seed), 200)`` with
+  seed :data:`BALL_CATCHING_TARGET_SEED` (clipped Gaussian, rows ``(phi, r, d)``);
+- ``ball_catching_uniform_test_set.json``: uniform over the context box (the SPALP paper's
+  "random tasks"), ``draw_test_set(TASK_SPACE, 200, BALL_CATCHING_UNIFORM_SEED)``.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from typing import Any
+
+import numpy as np
+
+from spalp.tasks import TaskSpace
+
+__all__ = [
+    "BALL_CATCHING_TARGET_SEED",
+    "BALL_CATCHING_UNIFORM_SEED",
+    "STUMP_TRACKS_SEED",
+    "draw_test_set",
+    "first_tasks",
+    "load_test_set",
+]
+
+#: Seed of the Stump Tracks test set.
+STUMP_TRACKS_SEED = 20_190_000
+#: Seeds of the ball-catching test sets (200 contexts from mu(c); 200 uniform contexts).
+BALL_CATCHING_TARGET_SEED = 20_200_001
+BALL_CATCHING_UNIFORM_SEED = 20_200_002
+
+
+def draw_test_set(space: TaskSpace, n: int, seed: int) -> np.ndarray:
+    """``n`` tasks drawn uniformly in ``space``: float64 ``(n, d)``, columns in space order."""
+    return space.sample_uniform(np.random.default_rng(seed), size=n)
+
+
+def load_test_set(name: str) -> tuple[np.ndarray, dict[str, Any]]:
+    """Read a test set file of ``spalp/data`` (e.g. ``"stump_tracks_test_set.json"``).
+
+    Returns the tasks (float64 ``(n, d)``, task units) and the file's metadata (seed, task space).
+    """
+    try:
+        text = resources.files("spalp").joinpath("data", name).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"no test set {name!r} in spalp/data") from None
+    data = json.loads(text)
+    tasks = np.asarray(data["tasks"], dtype=np.float64)
+    space = TaskSpace.from_dict(data["task_space"])
+    for i, task in enumerate(tasks):
+        space.check(task, what=f"test task {i} of {name}")
+    return tasks, data
+
+
+def first_tasks(name: str, n: int | None, profile_name: str) -> np.ndarray:
+    """The first ``n`` tasks (all for ``None``) of test set file ``name``: float64 ``(n, d)``.
+
+    ``ValueError`` when the set holds fewer than ``n`` tasks (``profile_name`` is for the message).
+    """
+    tasks, _ = load_test_set(name)
+    if n is None:
+        return tasks
+    if n > len(tasks):
+        raise ValueError(
+            f"[evaluation] n_tasks = {n} but the {profile_name} test set {name} has "
+            f"{len(tasks)} tasks"
+        )
+    return tasks[:n]
