@@ -18,13 +18,13 @@ LAYERS = {
     "_atomic": 0, "_lock": 0, "_progress": 0, "schema": 0, "tasks": 0, "__init__": 0,
     "teachers": 1, "envs": 1,
     "records": 2,
-    "rl": 3,
+    "rl": 3, "integrations": 3,
     "experiments": 4,
     "plots": 5,
     "cli": 6,
 }  # fmt: skip
 #: Parts of one layer that must not import each other.
-APART = {("teachers", "envs"), ("envs", "teachers")}
+APART = {("teachers", "envs"), ("envs", "teachers"), ("rl", "integrations")}
 #: What the plots may read: the records layer and the base (never teachers, rl or experiments).
 PLOTS_MAY_IMPORT = {"records", "plots", "tasks", "_atomic", "__init__"}
 

@@ -21,9 +21,9 @@ from _helpers import rl_cli  # noqa: E402
 from spalp import TaskSpace  # noqa: E402
 from spalp.rl.callbacks import (  # noqa: E402
     CurriculumCheckpointCallback,
-    ProgressBarCallback,
     TeacherLoggerCallback,
     TestSetEvalCallback,
+    TrainingProgressCallback,
     latest_checkpoint,
 )
 from spalp.rl.config import SAC_DEFAULTS, load_config, resolve_config  # noqa: E402
@@ -209,7 +209,7 @@ def test_callbacks_log_metrics_and_save_checkpoints(tmp_path):
     ckpt = CurriculumCheckpointCallback(tmp_path / "ckpt", teacher, venv, keep_models=1)
     evaluation = TestSetEvalCallback(evaluate, 100, log, callback_after_eval=ckpt)
     periodic = CurriculumCheckpointCallback(tmp_path / "every", teacher, save_freq=150)
-    bar = ProgressBarCallback(300, 0, evaluation, teacher)
+    bar = TrainingProgressCallback(300, 0, evaluation, teacher)
     callbacks = [TeacherLoggerCallback(teacher, venv), evaluation, periodic, bar]
     model.learn(300, callback=CallbackList(callbacks), log_interval=1)
     venv.close()

@@ -24,12 +24,12 @@ Nothing heavy is imported until a run starts.
 from __future__ import annotations
 
 import copy
-import csv
-import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from spalp.experiments.runs import RunSpec, register_run_kind
+from spalp.records import evaluation_metrics
+from spalp.records.runs import TRAIN_SUBDIR
 
 if TYPE_CHECKING:
     from spalp.rl.profiles import TrainingProfile
@@ -43,7 +43,7 @@ RL_OPTION_KEYS = ("eval_every", "n_envs", "vec_env", "config")
 #: Allowed keys of ``RunSpec.env`` for RL kinds (the training config's ``[env]`` section).
 RL_ENV_KEYS = ("max_episode_steps", "kwargs")
 #: Sub-directory of the run directory that the training writes.
-TRAIN_DIR = "train"
+TRAIN_DIR = TRAIN_SUBDIR
 
 
 def train_kwargs(spec: RunSpec, run_dir: str | Path, *, progress: bool = False) -> dict[str, Any]:
@@ -143,37 +143,11 @@ def run_rl(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str,
 
 
 def rl_summary(train_dir: str | Path) -> dict[str, Any]:
-    """Metrics of a training run directory, from its ``evaluation.csv``.
-
-    Stump Tracks (``step, percent_mastered, return_00, ...``): ``final_mastered`` /
-    ``best_mastered`` (% of the test set mastered at the last / best evaluation, 0..100) and
-    ``final_mean_return`` (mean test return at the last evaluation). Ball catching (``step,
-    catch_rate_target, catch_rate_uniform, mean_return_target, mean_return_uniform``):
-    ``final_<column>`` for each column and ``best_<column>`` for the rates (percent). Both:
-    ``final_step`` (env steps at the last evaluation) and ``n_evaluations``.
-    """
-    path = Path(train_dir) / "evaluation.csv"
-    if not path.is_file():
-        raise RuntimeError(f"the training wrote no {path}; cannot summarise the run")
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        raise RuntimeError(f"{path} holds no evaluation row")
-    last = rows[-1]
-    out: dict[str, Any] = {}
-    returns = [float(v) for k, v in last.items() if re.fullmatch(r"return_\d+", k)]
-    for col in last:
-        if col == "step" or re.fullmatch(r"return_\d+", col):
-            continue
-        name = "mastered" if col == "percent_mastered" else col
-        out[f"final_{name}"] = float(last[col])
-        if col == "percent_mastered" or "rate" in col:
-            out[f"best_{name}"] = max(float(r[col]) for r in rows)
-    if returns:
-        out["final_mean_return"] = float(sum(returns) / len(returns))
-    out["final_step"] = int(float(last["step"]))
-    out["n_evaluations"] = len(rows)
-    return out
+    """Metrics of a training run directory (:func:`spalp.records.evaluation_metrics`)."""
+    try:
+        return dict(evaluation_metrics(train_dir))
+    except ValueError as exc:
+        raise RuntimeError(str(exc)) from None
 
 
 @register_run_kind("stump-tracks", resumable=True)

@@ -42,7 +42,14 @@ from spalp.records.files import (
 )
 from spalp.records.fits import FitLog, Mixtures, MixtureSnapshot, read_fits, read_mixtures
 from spalp.records.labels import parse_teacher_label, teacher_label
-from spalp.records.runs import RunRecord, find_runs, is_run_dir, read_run
+from spalp.records.runs import (
+    RunRecord,
+    evaluation_metrics,
+    find_runs,
+    headline_column,
+    is_run_dir,
+    read_run,
+)
 
 __all__ = [
     "CHECKPOINTS",
@@ -69,7 +76,9 @@ __all__ = [
     "check_format",
     "checkpoint_file",
     "checkpoint_steps",
+    "evaluation_metrics",
     "find_runs",
+    "headline_column",
     "is_run_dir",
     "parse_teacher_label",
     "read_csv",

@@ -36,7 +36,15 @@ from spalp.records.files import (
 from spalp.records.fits import Mixtures, read_fits, read_mixtures
 from spalp.records.labels import teacher_label
 
-__all__ = ["TRAIN_SUBDIR", "RunRecord", "find_runs", "is_run_dir", "read_run"]
+__all__ = [
+    "TRAIN_SUBDIR",
+    "RunRecord",
+    "evaluation_metrics",
+    "find_runs",
+    "headline_column",
+    "is_run_dir",
+    "read_run",
+]
 
 #: Where an RL sweep run trains, inside its run directory.
 TRAIN_SUBDIR = "train"
@@ -120,6 +128,38 @@ def headline_column(evaluation: dict[str, np.ndarray]) -> str | None:
         return "percent_mastered"
     rates = [c for c in evaluation if "_rate_" in c]
     return rates[0] if rates else None
+
+
+def evaluation_metrics(run_dir: str | os.PathLike[str]) -> dict[str, float | int]:
+    """The summary metrics of a training run, from its ``evaluation.csv``.
+
+    Stump Tracks (``step, percent_mastered, return_00, ...``): ``final_mastered`` /
+    ``best_mastered`` (% of the test set mastered at the last / best evaluation, 0..100) and
+    ``final_mean_return`` (mean test return at the last evaluation). Ball catching (``step,
+    catch_rate_target, catch_rate_uniform, mean_return_target, mean_return_uniform``):
+    ``final_<column>`` for each column and ``best_<column>`` for the rates (percent). Both:
+    ``final_step`` (env steps at the last evaluation) and ``n_evaluations``. Raises
+    ``ValueError`` when there is no evaluation row.
+    """
+    path = Path(run_dir) / EVALUATION
+    if not path.is_file():
+        raise ValueError(f"the training wrote no {path}; cannot summarise the run")
+    cols = read_csv(path, ("step",))
+    if not cols["step"].size:
+        raise ValueError(f"{path} holds no evaluation row")
+    returns = [c for c in cols if c.startswith("return_") and c[7:].isdigit()]
+    out: dict[str, float | int] = {}
+    for col in (c for c in cols if c != "step" and c not in returns):
+        name = "mastered" if col == "percent_mastered" else col
+        out[f"final_{name}"] = float(cols[col][-1])
+        if col == "percent_mastered" or "rate" in col:
+            out[f"best_{name}"] = float(cols[col].max())
+    if returns:
+        last = [float(cols[c][-1]) for c in returns]
+        out["final_mean_return"] = float(sum(last) / len(last))
+    out["final_step"] = int(cols["step"][-1])
+    out["n_evaluations"] = int(cols["step"].size)
+    return out
 
 
 def is_run_dir(path: str | os.PathLike[str]) -> bool:

@@ -9,7 +9,7 @@
   steps, logs the result's scalars (``eval/percent_mastered`` for the walker,
   ``eval/catch_rate_target`` ... for ball catching), appends the CSV row and then triggers its
   child callback (the checkpoint), so a checkpoint always follows its evaluation row.
-- :class:`ProgressBarCallback`: a tqdm bar with steps/s, episodes and the latest evaluation.
+- :class:`TrainingProgressCallback`: a tqdm bar with steps/s, episodes and the latest evaluation.
 - :class:`FitLogCallback`: every teacher fit in the run's ``fits.csv`` and ``mixtures.npz``
   (:mod:`spalp.records.fits`, the files ``spalp plot`` reads).
 """
@@ -33,9 +33,9 @@ if TYPE_CHECKING:
 __all__ = [
     "CurriculumCheckpointCallback",
     "FitLogCallback",
-    "ProgressBarCallback",
     "TeacherLoggerCallback",
     "TestSetEvalCallback",
+    "TrainingProgressCallback",
     "latest_checkpoint",
 ]
 
@@ -252,7 +252,7 @@ class TestSetEvalCallback(EventCallback):
             self.run()
 
 
-class ProgressBarCallback(BaseCallback):
+class TrainingProgressCallback(BaseCallback):
     """tqdm bar over env steps, with steps/s, the teacher's episode count and the last evaluation.
 
     Parameters
@@ -344,7 +344,3 @@ class FitLogCallback(BaseCallback):
         self.teacher.remove_fit_listener(self._on_fit)
         self.log.flush()
 
-
-def MixtureSnapshotCallback(path: str | os.PathLike[str], teacher: Teacher) -> FitLogCallback:
-    """Transitional: :class:`FitLogCallback` of the run directory holding ``path``."""
-    return FitLogCallback(Path(path).parent, teacher)

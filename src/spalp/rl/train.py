@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from spalp.records import write_json
+from spalp.records import SUMMARY, evaluation_metrics, teacher_label, write_format, write_json
 from spalp.rl.config import TRAIN_ARGS
 from spalp.rl.environment import check_env, env_kwargs
 from spalp.rl.eval_logs import EvaluationLog, RateLog
@@ -197,7 +197,20 @@ def _train_locked(
     _write_run_file(run_dir, profile, plan, options, s)
     log = evaluator.log(run_dir / EVAL_FILE)
     _learn(profile, run_dir, plan, teacher, evaluator, log, s)
+    _write_summary(run_dir, profile, teacher_key, options, s)
     return run_dir
+
+
+def _write_summary(
+    run_dir: Path, profile: TrainingProfile, teacher_key: str, options: dict[str, Any], s: _Session
+) -> None:
+    """``summary.json`` (the run is complete): the final evaluation's metrics and the run's keys,
+    as a sweep run's summary has them, so ``spalp results`` reads a training directory too."""
+    label = teacher_label(teacher_key, options)
+    write_json(run_dir / SUMMARY, {
+        **evaluation_metrics(run_dir), "kind": profile.name, "teacher": teacher_key,
+        "seed": s.seed, "episodes": s.steps, "labels": {"env": profile.name, "teacher": label},
+    })  # fmt: skip
 
 
 def _write_run_file(
@@ -207,8 +220,14 @@ def _write_run_file(
     options: dict[str, Any],
     session: _Session,
 ) -> None:
-    """``run.json``: the run's fixed settings and what this session was started with."""
+    """``run.json``: the run's fixed settings and what this session was started with.
+
+    Also marks the directory's records format, and removes the ``summary.json`` of an earlier
+    session: the run is complete again only when this session has reached ``steps``.
+    """
     run_dir.mkdir(parents=True, exist_ok=True)
+    write_format(run_dir, profile.name)
+    (run_dir / SUMMARY).unlink(missing_ok=True)
     write_json(
         run_dir / RUN_FILE,
         {
@@ -296,10 +315,10 @@ def _callbacks(
 
     from spalp.rl.callbacks import (
         CurriculumCheckpointCallback,
-        MixtureSnapshotCallback,
-        ProgressBarCallback,
+        FitLogCallback,
         TeacherLoggerCallback,
         TestSetEvalCallback,
+        TrainingProgressCallback,
     )
 
     checkpoint = CurriculumCheckpointCallback(
@@ -313,8 +332,8 @@ def _callbacks(
         evaluator, s.eval_every, log, callback_after_eval=checkpoint, last_step=start
     )
     callbacks = [TeacherLoggerCallback(teacher, venv), evaluation]
-    # Every teacher fit's mixture and window, for `spalp plot` (no-op for the random teacher).
-    callbacks.append(MixtureSnapshotCallback(run_dir / "mixtures.npz", teacher))
+    # Every teacher fit in fits.csv and mixtures.npz (the records layer's fit log).
+    callbacks.append(FitLogCallback(run_dir, teacher))
     if s.progress:
-        callbacks.append(ProgressBarCallback(s.steps, start, evaluation, teacher))
+        callbacks.append(TrainingProgressCallback(s.steps, start, evaluation, teacher))
     return CallbackList(callbacks)
