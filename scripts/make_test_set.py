@@ -4,9 +4,12 @@
     python scripts/make_test_set.py --check  # exit 1 if a stored file differs from a fresh draw
     python scripts/make_test_set.py --only stump-tracks   # one profile's files
 
+- ``stump_tracks_original_test_set.json``: the original code's 50 Stump Tracks test tasks
+  (legacy ``numpy.random.seed(4222)``, per task ``uniform(0, 3)`` height then ``uniform(0, 6)``
+  spacing: ``spalp.rl.test_sets.draw_original_stump_tracks``), the default test set;
 - ``stump_tracks_test_set.json``: 50 tasks drawn uniformly over the Stump Tracks task space
   ([0, 3] x [0, 6]) with ``spalp.rl.evaluation.draw_test_set(space, 50, STUMP_TRACKS_SEED)``:
-  height first, then spacing.
+  height first, then spacing (``[evaluation] test_set = "spalp"``).
 - ``ball_catching_target_test_set.json``: 200 contexts ``(phi, r, d)`` from the target
   distribution mu(c), ``sample_target_context(numpy.random.default_rng(BALL_CATCHING_TARGET_SEED),
   200)`` (clipped Gaussian; needs MuJoCo, as it imports ``spalp.envs.ball_catching``).
@@ -24,13 +27,15 @@ from pathlib import Path
 
 import numpy as np
 
-from spalp.rl.evaluation import (
+from spalp.rl.profiles import get_profile
+from spalp.rl.test_sets import (
     BALL_CATCHING_TARGET_SEED,
     BALL_CATCHING_UNIFORM_SEED,
+    STUMP_TRACKS_ORIGINAL_SEED,
     STUMP_TRACKS_SEED,
+    draw_original_stump_tracks,
     draw_test_set,
 )
-from spalp.rl.profiles import get_profile
 from spalp.tasks import TaskSpace
 
 DATA = Path(__file__).resolve().parents[1] / "src" / "spalp" / "data"
@@ -64,7 +69,16 @@ def stump_tracks() -> dict[str, str]:
         space,
         tasks,
     )
-    return {"stump_tracks_test_set.json": text}
+    original = _document(
+        "stump-tracks-original",
+        f"the original ALP-GMM code's {n} Stump Tracks test tasks: numpy.random.seed(seed), then "
+        "per task stump_height = numpy.random.uniform(0, 3) and obstacle_spacing = "
+        "numpy.random.uniform(0, 6); each task is [stump_height, obstacle_spacing]",
+        STUMP_TRACKS_ORIGINAL_SEED,
+        space,
+        draw_original_stump_tracks(n),
+    )
+    return {"stump_tracks_test_set.json": text, "stump_tracks_original_test_set.json": original}
 
 
 def ball_catching() -> dict[str, str]:

@@ -48,7 +48,10 @@ def test_toy_sweep_reproduces_main(tmp_path):
     _close(record._toy(tmp_path / "toy"), DATA["toy"], "toy")
 
 
-def test_sac_run_reproduces_main(tmp_path):
+def test_sac_run_reproduces_main(tmp_path, monkeypatch):
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("Box2D")
+    # main evaluated on our own test set; the original code's 50 tasks are the default since.
+    evaluation = {**record.RL_CONFIG["evaluation"], "test_set": "spalp"}
+    monkeypatch.setattr(record, "RL_CONFIG", {**record.RL_CONFIG, "evaluation": evaluation})
     _close(record._rl(tmp_path / "rl"), DATA["rl"], "rl")

@@ -144,6 +144,28 @@ def test_stored_test_set_is_the_documented_draw():
     assert tasks[:, 0].max() > 2.5 and tasks[:, 1].max() > 5.0 and tasks.min() < 0.5
 
 
+def test_default_walker_test_set_is_the_original_codes():
+    """The original's generator: legacy np.random.seed(4222), per task height then spacing."""
+    from spalp.rl.evaluator import Evaluator
+    from spalp.rl.test_sets import STUMP_TRACKS_ORIGINAL_SEED, draw_original_stump_tracks
+
+    profile = get_profile("stump-tracks")
+    assert profile.test_set == profile.test_sets["original"]
+    tasks, meta = load_test_set(profile.test_set)
+    assert tasks.shape == (50, 2) and meta["seed"] == STUMP_TRACKS_ORIGINAL_SEED == 4222
+    np.random.seed(4222)  # noqa: NPY002 - exactly as the original code does it
+    expected = [[np.random.uniform(0, 3), np.random.uniform(0, 6)] for _ in range(50)]  # noqa: NPY002
+    np.testing.assert_array_equal(tasks, expected)
+    np.testing.assert_array_equal(tasks, draw_original_stump_tracks(50))
+    cfg = resolve_config(profile.sac, {})
+    assert np.array_equal(Evaluator(profile, cfg).sets["test"], tasks)
+    ours = resolve_config(profile.sac, {"evaluation": {"test_set": "spalp"}})
+    assert np.array_equal(Evaluator(profile, ours).sets["test"], load_test_set(
+        "stump_tracks_test_set.json")[0])  # fmt: skip
+    with pytest.raises(ValueError, match="named test sets: original, spalp"):
+        Evaluator(profile, resolve_config(profile.sac, {"evaluation": {"test_set": "nope"}}))
+
+
 def test_evaluation_log(tmp_path):
     log = EvaluationLog(tmp_path / "e.csv", 3)
     for step in (10, 20, 30):

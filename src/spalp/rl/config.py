@@ -95,6 +95,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "max_episode_steps": None,
         "seed": 0,
         "deterministic": None,
+        "test_set": None,
     },
     "checkpoint": {"keep_models": 2, "save_replay_buffer": False},
     "logging": {"tensorboard": True},
@@ -131,6 +132,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "max_episode_steps": Field(int, ge=1, le=MAX_EPISODE_STEPS, nullable=True),
         "seed": SEED,
         "deterministic": Field(bool, nullable=True, help="absent: the profile's"),
+        "test_set": Field(str, nullable=True, help="a named test set of the profile"),
     },
     "checkpoint": {
         "keep_models": Field(int, ge=0, le=10**6, help="0 keeps all"),

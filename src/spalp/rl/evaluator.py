@@ -31,6 +31,20 @@ __all__ = ["Evaluator"]
 _BATCH = {"mastery": 50, "success": 100}
 
 
+def _mastery_set(profile: TrainingProfile, ev: dict[str, Any]) -> str:
+    """The test set file of the ``"mastery"`` metric: the profile's, or the one named."""
+    name = ev.get("test_set")
+    if name is None:
+        return profile.test_set
+    if name not in profile.test_sets:
+        known = ", ".join(profile.test_sets) or "none"
+        raise ValueError(
+            f"[evaluation] test_set = {name!r} is not a test set of {profile.name}; "
+            f"named test sets: {known}"
+        )
+    return profile.test_sets[name]
+
+
 class Evaluator:
     """``evaluator(model)`` evaluates an SB3 SAC model; ``evaluator.log(path)`` opens its CSV.
 
@@ -53,10 +67,15 @@ class Evaluator:
         self.deterministic: bool = profile.deterministic_eval if det is None else det
         n = ev["n_tasks"]
         if profile.metric == "mastery":
-            self.sets = {"test": first_tasks(profile.test_set, n, profile.name)}
+            self.sets = {"test": first_tasks(_mastery_set(profile, ev), n, profile.name)}
             threshold = ev["threshold"]
             self.threshold = profile.mastery_threshold if threshold is None else float(threshold)
         else:
+            if ev.get("test_set") is not None:
+                raise ValueError(
+                    f"[evaluation] test_set applies to the mastery metric; {profile.name} "
+                    f"evaluates on all of its test sets ({', '.join(profile.test_sets)})"
+                )
             self.sets = {
                 key: first_tasks(name, n, profile.name) for key, name in profile.test_sets.items()
             }

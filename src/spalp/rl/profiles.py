@@ -50,8 +50,9 @@ class TrainingProfile:
         ``(low, high)`` episode returns mapped to teacher rewards 0 and 1 (clipped), passed as the
         ``reward_range`` option of teachers that take one (ALP-GMM, SPALP).
     test_set:
-        ``"mastery"`` metric: file name in ``spalp/data`` of the fixed test set (see
-        :mod:`spalp.rl.test_sets`).
+        ``"mastery"`` metric: file name in ``spalp/data`` of the default test set (see
+        :mod:`spalp.rl.test_sets`); ``test_sets`` may name alternatives, chosen with the config's
+        ``[evaluation] test_set``.
     mastery_threshold:
         ``"mastery"`` metric: a test task is mastered when its episode's return is strictly above
         this.
@@ -68,7 +69,8 @@ class TrainingProfile:
         ``"mastery"`` or ``"success"`` (see the module docstring).
     test_sets:
         ``"success"`` metric: ``{set name: file name in spalp/data}``, the first being the main set
-        (the one ``spalp evaluate`` summarises).
+        (the one ``spalp evaluate`` summarises), all evaluated. ``"mastery"`` metric: the named
+        test sets ``[evaluation] test_set`` may choose from.
     rate_name:
         ``"success"`` metric: prefix of the rate columns (``catch_rate`` -> ``catch_rate_target``),
         and in words the rate's name in texts (``catch rate (target) 25.0%``).
@@ -156,7 +158,12 @@ register_profile(
         env_id="spalp/StumpTracks-v0",
         task_space=TaskSpace([0.0, 0.0], [3.0, 6.0], names=("stump_height", "obstacle_spacing")),
         reward_range=(-150.0, 350.0),
-        test_set="stump_tracks_test_set.json",
+        # The original code's 50 tasks by default; ours, drawn with our own seed, by name.
+        test_set="stump_tracks_original_test_set.json",
+        test_sets={
+            "original": "stump_tracks_original_test_set.json",
+            "spalp": "stump_tracks_test_set.json",
+        },
         mastery_threshold=230.0,
         sac={},  # the SAC defaults are the walker's reference settings
         # The SPALP paper's walker runs use r_b = -0.1 (its best bound there).

@@ -1,9 +1,18 @@
 """The fixed test sets: drawing them, reading them from ``spalp/data``, taking their first tasks.
 
-The Stump Tracks test set (``spalp/data/stump_tracks_test_set.json``) holds 50 tasks drawn
-uniformly over ``[0, 3] x [0, 6]`` by :func:`draw_test_set` with seed :data:`STUMP_TRACKS_SEED`
-(``numpy.random.default_rng(seed).random((50, 2))`` mapped to the box, height first then spacing
-in each row); ``scripts/make_test_set.py`` regenerates it.
+Stump Tracks has two sets of 50 tasks over ``[0, 3] x [0, 6]`` (rows ``[stump_height,
+obstacle_spacing]``), chosen with ``[evaluation] test_set``:
+
+- ``"original"`` (the default), ``stump_tracks_original_test_set.json``: the 50 tasks of the
+  ALP-GMM paper's code, on which its "% of test tracks mastered" is measured. Its generator seeds
+  NumPy's legacy global generator with :data:`STUMP_TRACKS_ORIGINAL_SEED` (4222) and draws, task
+  by task, the height ``uniform(0, 3)`` and then the spacing ``uniform(0, 6)``
+  (:func:`draw_original_stump_tracks`; ``numpy.random.RandomState(4222)`` gives the same stream);
+- ``"spalp"``, ``stump_tracks_test_set.json``: our own earlier draw,
+  ``numpy.random.default_rng(STUMP_TRACKS_SEED).random((50, 2))`` mapped to the box
+  (:func:`draw_test_set`).
+
+``scripts/make_test_set.py`` regenerates every file (``--check`` verifies them).
 
 Ball catching has two sets of 200 contexts each:
 
@@ -27,14 +36,18 @@ from spalp.tasks import TaskSpace
 __all__ = [
     "BALL_CATCHING_TARGET_SEED",
     "BALL_CATCHING_UNIFORM_SEED",
+    "STUMP_TRACKS_ORIGINAL_SEED",
     "STUMP_TRACKS_SEED",
+    "draw_original_stump_tracks",
     "draw_test_set",
     "first_tasks",
     "load_test_set",
 ]
 
-#: Seed of the Stump Tracks test set.
+#: Seed of our own Stump Tracks test set (``"spalp"``).
 STUMP_TRACKS_SEED = 20_190_000
+#: Seed of the original code's Stump Tracks test set (``"original"``, NumPy's legacy generator).
+STUMP_TRACKS_ORIGINAL_SEED = 4222
 #: Seeds of the ball-catching test sets (200 contexts from mu(c); 200 uniform contexts).
 BALL_CATCHING_TARGET_SEED = 20_200_001
 BALL_CATCHING_UNIFORM_SEED = 20_200_002
@@ -43,6 +56,16 @@ BALL_CATCHING_UNIFORM_SEED = 20_200_002
 def draw_test_set(space: TaskSpace, n: int, seed: int) -> np.ndarray:
     """``n`` tasks drawn uniformly in ``space``: float64 ``(n, d)``, columns in space order."""
     return space.sample_uniform(np.random.default_rng(seed), size=n)
+
+
+def draw_original_stump_tracks(n: int = 50) -> np.ndarray:
+    """The original code's Stump Tracks test tasks: float64 ``(n, 2)``, rows ``[height, spacing]``.
+
+    A legacy ``RandomState(4222)`` draws, task by task, ``uniform(0, 3)`` then ``uniform(0, 6)``,
+    the stream the original's ``np.random.seed(4222)`` + ``np.random.uniform`` calls produce.
+    """
+    rng = np.random.RandomState(STUMP_TRACKS_ORIGINAL_SEED)
+    return np.array([[rng.uniform(0, 3), rng.uniform(0, 6)] for _ in range(n)], dtype=np.float64)
 
 
 def load_test_set(name: str) -> tuple[np.ndarray, dict[str, Any]]:

@@ -7,9 +7,10 @@ Two wrappers build on that contract:
 - :class:`CurriculumWrapper`: one environment, one teacher in the same process. At each reset it
   asks the teacher for the next task; at each episode end it reports the episode's return (and the
   success flag, when the env reports ``info["is_success"]``) to the teacher.
-- :class:`TaskQueueWrapper`: the worker side of :class:`spalp.rl.vec.CurriculumVecEnv`. It holds
-  the task queued for the *next* reset, so that SB3's automatic reset (which passes no options)
-  starts the next episode on the task the central teacher chose.
+- :class:`TaskQueueWrapper`: the worker side of :class:`spalp.rl.vec.CurriculumVecEnv` (SB3) and
+  :class:`spalp.rl.gym_vector.CurriculumVectorEnv` (Gymnasium's vector envs). It holds the task
+  queued for the *next* reset, so that an automatic reset (which passes no options) starts the next
+  episode on the task the central teacher chose.
 
 Both check the echo ``info["task"]`` so that a task silently not reaching the simulator is an
 error, not a quiet no-op.
@@ -17,6 +18,7 @@ error, not a quiet no-op.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -122,17 +124,32 @@ class TaskQueueWrapper(gym.Wrapper):
     On the terminal step of an episode, ``info["episode_return"]`` carries the episode's return
     (float64 sum of rewards, unaffected by the float32 reward buffers of SB3's vec envs).
 
+    Vector envs that send the same call to every worker (Gymnasium's ``AsyncVectorEnv.call``)
+    deliver per-worker tasks through :meth:`queue_tasks`: a ``{worker_index: task}`` mapping of
+    which each worker takes only its own entry.
+
     Parameters
     ----------
     env:
         A task-settable environment.
     task_space:
         If given, queued tasks are validated against it (clear ``ValueError`` on shape / bounds).
+    worker_index:
+        This worker's index in its vector env (``0 <= worker_index < n_envs``), needed by
+        :meth:`queue_tasks`; ``None`` (the default) for a worker that is only fed by
+        :meth:`queue_task`.
     """
 
-    def __init__(self, env: gym.Env, task_space: TaskSpace | None = None):
+    def __init__(
+        self, env: gym.Env, task_space: TaskSpace | None = None, worker_index: int | None = None
+    ):
         super().__init__(env)
+        if worker_index is not None and (
+            isinstance(worker_index, bool) or int(worker_index) != worker_index or worker_index < 0
+        ):
+            raise ValueError(f"worker_index must be a non-negative integer, got {worker_index!r}")
         self.task_space = task_space
+        self.worker_index = None if worker_index is None else int(worker_index)
         self.queued_task_: np.ndarray | None = None
         self.task_: np.ndarray | None = None
         self.episode_return_ = 0.0
@@ -144,6 +161,38 @@ class TaskQueueWrapper(gym.Wrapper):
         else:
             arr = np.array(task, dtype=np.float64)
         self.queued_task_ = arr
+
+    def queue_tasks(self, tasks: Mapping[int, ArrayLike], *, replace: bool = False) -> bool:
+        """Queue ``tasks[worker_index]`` (task units, shape ``(d,)``) if ``tasks`` has this worker.
+
+        Returns whether this worker took a task. Unless ``replace``, a task still queued (not yet
+        started by a reset) is never overwritten: ``RuntimeError`` instead, since the central
+        teacher would lose track of it.
+        """
+        if self.worker_index is None:
+            raise RuntimeError(
+                "TaskQueueWrapper.queue_tasks needs the worker's index: build the wrapper with "
+                "worker_index=i (spalp.rl.gym_vector.make_curriculum_vector_env does)"
+            )
+        if self.worker_index not in tasks:
+            return False
+        task = tasks[self.worker_index]
+        if self.queued_task_ is not None and not replace:
+            raise RuntimeError(
+                f"worker {self.worker_index} still holds the queued task "
+                f"{self.queued_task_.tolist()}, not yet started; refusing to replace it with "
+                f"{np.asarray(task).tolist()}"
+            )
+        self.queue_task(task)
+        return True
+
+    def queue_state(self) -> dict[str, Any]:
+        """This worker's index, running task and queued task (lists, or ``None``), for checks."""
+        return {
+            "worker_index": self.worker_index,
+            "task": None if self.task_ is None else self.task_.tolist(),
+            "queued_task": None if self.queued_task_ is None else self.queued_task_.tolist(),
+        }
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
