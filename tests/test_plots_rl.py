@@ -1,123 +1,145 @@
-"""Figures of ``spalp train`` run directories (``spalp plot``) and the mixture snapshot callback.
+"""Figures of RL runs (``spalp train`` directories, RL sweep runs) and the SB3 fit-log callback.
 
-The run directories are fakes written here: ``run.json``, ``evaluation.csv`` in the walker and
-ball-catching layouts, and teacher checkpoints of real teachers driven by a synthetic reward.
+The run directories are written here through the real writers: ``run.json`` (the settings a
+training writes), ``evaluation.csv`` (:class:`~spalp.rl.evaluation.EvaluationLog` /
+:class:`~spalp.rl.evaluation.RateLog`) and the fit log (:class:`spalp.records.FitLog`, what
+:class:`~spalp.rl.callbacks.FitLogCallback` writes) of real teachers driven by a synthetic
+return. No run has a teacher checkpoint: the figures need none.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 pytest.importorskip("matplotlib")
-pytest.importorskip("stable_baselines3")
 
-from _helpers import assert_png, write_csv
-from spalp import TaskSpace
-from spalp.experiments import plots
-from spalp.rl.callbacks import MixtureSnapshotCallback
-from spalp.teachers import Teacher, make
+from _helpers import assert_png
+from spalp import TaskSpace, plots
+from spalp.experiments.runs import RunSpec
+from spalp.records import SPEC, FitLog, read_fits, read_mixtures, read_run, write_json
+from spalp.rl.evaluation import (
+    EvaluationLog,
+    EvaluationResult,
+    RateLog,
+    SuccessEvaluation,
+    load_test_set,
+)
+from spalp.rl.profiles import get_profile
+from spalp.teachers import FitRecord, Teacher, make
 
-SPACE = TaskSpace([0.0, 0.0], [3.0, 6.0], names=["stump_height", "obstacle_spacing"])
 FIT_RATE = 40
-STEPS_PER_EPISODE = 100  # fake env steps per episode: checkpoint step = episodes * 100
+STEPS_PER_EPISODE = 100  # fake env steps per episode
+_WALKER = get_profile("stump-tracks")
+#: The walker's test tasks, as the caller of the plots passes them (the records lack them).
+TEST_TASKS = {
+    "stump-tracks": plots.MasteryTasks(
+        load_test_set(_WALKER.test_set)[0], _WALKER.task_space.names, _WALKER.mastery_threshold
+    )
+}
 
 
-def _reward(task: np.ndarray, episode: int) -> float:
-    """A return in [-150, 350]: low at first (SPALP squashes), rising with episodes, higher
-    near the origin corner (easy tasks)."""
-    u = SPACE.to_unit(task)
+def _return(space: TaskSpace, task: np.ndarray, episode: int) -> float:
+    """A return in [-150, 350]: low at first (SPALP squashes), rising with the episodes, higher
+    near the low corner of the task space (easy tasks)."""
     progress = min(1.0, episode / 200.0)
-    return float(-150.0 + 500.0 * progress * (1.0 - 0.3 * float(u.mean())))
+    return float(-150.0 + 500.0 * progress * (1.0 - 0.3 * float(space.to_unit(task).mean())))
 
 
-def _drive(teacher: Teacher, episodes: int, *, start: int = 0,
-           on_fit=None, checkpoint=None) -> None:
-    """Run ``episodes`` synthetic episodes; ``on_fit(teacher)`` after each fit,
-    ``checkpoint(episode)`` every 60 episodes."""
-    n_fits = len(getattr(teacher, "fits_", []))
-    for ep in range(start + 1, start + episodes + 1):
-        task = teacher.sample()
-        teacher.update(task, _reward(task, ep))
-        fits = getattr(teacher, "fits_", None)
-        if on_fit is not None and fits is not None and len(fits) != n_fits:
-            n_fits = len(fits)
-            on_fit(teacher)
-        if checkpoint is not None and ep % 60 == 0:
-            checkpoint(ep)
-
-
-def _teacher(name: str, seed: int = 0) -> Teacher:
+def _teacher(name: str, space: TaskSpace, seed: int) -> Teacher:
     options: dict[str, object] = {}
     if name != "random":
         options.update(fit_rate=FIT_RATE, k_range=(1, 3), reward_range=(-150.0, 350.0))
     if name == "spalp":
         options["reward_bound"] = -0.4
-    return make(name, SPACE, seed=seed, **options)
+    return make(name, space, seed=seed, **options)
 
 
-def _write_train_run(
-    run_dir: Path, teacher_name: str, *, seed: int = 0, episodes: int = 360,
-    env: str = "stump-tracks", n_eval: int = 3,
-) -> dict[str, list]:
-    """A fake ``spalp train`` run dir; returns the ALP windows seen at each fit (the truth)."""
-    ckpt = run_dir / "checkpoints"
-    ckpt.mkdir(parents=True)
-    teacher = _teacher(teacher_name, seed)
-    options = teacher.get_params()
-    run_info = {"env": env, "teacher": teacher_name, "n_envs": 2, "seed": seed,
-                "reward_bound": None, "config": {},
-                "teacher_options": {k: v for k, v in options.items()
-                                    if k in ("reward_bound", "reward_range")},
-                "steps": episodes * STEPS_PER_EPISODE, "eval_every": 6000}
-    (run_dir / "run.json").write_text(json.dumps(run_info), encoding="utf-8")
-    truth: dict[str, list] = {"episode": [], "X": []}
+def _fit_log(run_dir: Path, teacher: Teacher, episodes: int) -> None:
+    """Drive ``teacher`` for ``episodes`` episodes and write its fit log as the callback does
+    (a ``step`` column; an empty log for a teacher that never fits)."""
+    log = FitLog(run_dir, teacher.task_space)
 
-    def on_fit(t: Teacher) -> None:
-        n = t.history_.n
-        w = slice(max(0, n - t.fit_rate), n)
-        truth["episode"].append(n)
-        truth["X"].append(np.column_stack([t.history_.tasks[w], t.window_alps()]).copy())
+    def on_fit(record: FitRecord) -> None:
+        log(record)
+        log.rows[-1]["step"] = float(record.episode * STEPS_PER_EPISODE)
 
-    def checkpoint(ep: int) -> None:
-        teacher.save(ckpt / f"teacher_{ep * STEPS_PER_EPISODE}.npz")
+    teacher.add_fit_listener(on_fit)
+    for ep in range(1, episodes + 1):
+        task = teacher.sample()
+        teacher.update(task, _return(teacher.task_space, task, ep))
+    log.flush()
 
-    _drive(teacher, episodes, on_fit=on_fit, checkpoint=checkpoint)
+
+def _evaluations(run_dir: Path, env: str, n_eval: int, seed: int) -> None:
     rng = np.random.default_rng(seed + 7)
     steps = [6000 * (i + 1) for i in range(n_eval)]
     if env == "stump-tracks":
-        header = ["step", "percent_mastered", *[f"return_{i:02d}" for i in range(50)]]
-        rows = []
+        log = EvaluationLog(run_dir / "evaluation.csv", 50)
         for j, s in enumerate(steps):
-            ret = rng.uniform(-150, 150 + 100 * j, 50)
-            rows.append([s, 100.0 * float(np.mean(ret > 230)), *ret.tolist()])
-    else:
-        header = ["step", "catch_rate_target", "catch_rate_uniform", "mean_return_target",
-                  "mean_return_uniform"]
-        rows = [[s, 10.0 * j + rng.uniform(0, 5), 5.0 * j, -10.0 + j, -20.0 + j]
-                for j, s in enumerate(steps)]
-    write_csv(run_dir / "evaluation.csv", header, rows)
-    return truth
+            returns = rng.uniform(-150, 150 + 100 * j, 50)
+            log.append(s, EvaluationResult(returns, returns > 230.0))
+        return
+    log = RateLog(run_dir / "evaluation.csv", ["target", "uniform"], prefix="catch_rate")
+    for j, s in enumerate(steps):
+        results = {
+            k: EvaluationResult(r, np.zeros(20, bool), successes=rng.random(20) < 0.1 * (j + i))
+            for i, (k, r) in enumerate((k, rng.uniform(-35, 95, 20)) for k in ("target", "uniform"))
+        }
+        log.append(s, SuccessEvaluation(results, prefix="catch_rate"))
+
+
+def _train_run(
+    run_dir: Path,
+    name: str,
+    *,
+    seed: int = 0,
+    episodes: int = 360,
+    env: str = "stump-tracks",
+    n_eval: int = 3,
+) -> Path:
+    """A ``spalp train`` run directory (settings, evaluations, fit log) of teacher ``name``."""
+    run_dir.mkdir(parents=True)
+    profile = get_profile(env)
+    teacher = _teacher(name, profile.task_space, seed)
+    options = {k: v for k, v in teacher.get_params().items() if k in ("reward_bound",)}
+    write_json(
+        run_dir / "run.json",
+        {
+            "env": env,
+            "teacher": name,
+            "n_envs": 1,
+            "seed": seed,
+            "reward_bound": None,
+            "config": {},
+            "env_id": profile.env_id,
+            "teacher_options": options,
+            "steps": episodes * STEPS_PER_EPISODE,
+            "eval_every": 6000,
+            "resolved_config": {"evaluation": {"threshold": 230.0, "n_tasks": None}},
+        },
+    )
+    _evaluations(run_dir, env, n_eval, seed)
+    _fit_log(run_dir, teacher, episodes)
+    return run_dir
 
 
 @pytest.fixture(scope="module")
-def walker(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, dict]]:
+def walker(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("walker")
-    truths = {}
     for name in ("random", "alp-gmm", "spalp"):
-        truths[name] = _write_train_run(root / f"{name}-s0", name)
-    _write_train_run(root / "spalp-s1", "spalp", seed=1)  # a second seed of one label
-    return root, truths
+        _train_run(root / f"{name}-s0", name)
+    _train_run(root / "spalp-s1", "spalp", seed=1)  # a second seed of one label
+    return root
 
 
-def test_single_walker_run_writes_every_figure(walker, tmp_path: Path) -> None:
-    root, _ = walker
+def test_single_walker_run_writes_every_figure(walker: Path, tmp_path: Path) -> None:
     msgs: list[str] = []
-    written = plots.plot_dir(root / "spalp-s0", tmp_path, on_skip=msgs.append)
+    written = plots.plot_dir(
+        walker / "spalp-s0", tmp_path, on_skip=msgs.append, test_tasks=TEST_TASKS
+    )
     names = sorted(p.name for p in written)
     assert names == ["alpha.png", "eval_curve.png", "mixtures.png", "test_tasks.png"], msgs
     for p in written:
@@ -125,172 +147,154 @@ def test_single_walker_run_writes_every_figure(walker, tmp_path: Path) -> None:
     assert msgs == []
 
 
-def test_parent_folder_one_figure_per_kind(walker, tmp_path: Path) -> None:
-    root, _ = walker
+def test_figure_functions_take_records_and_paths(walker: Path, tmp_path: Path) -> None:
+    runs = [read_run(walker / "spalp-s0"), walker / "spalp-s1", walker / "alp-gmm-s0"]
+    assert_png(plots.plot_eval_curve(runs, tmp_path / "e.png"))
+    assert_png(plots.plot_curves(runs, tmp_path / "c.png"))  # the headline column over steps
+    assert_png(plots.plot_test_tasks(runs, tmp_path / "t.png", TEST_TASKS["stump-tracks"]))
+    assert_png(plots.plot_alpha(runs[0], tmp_path / "a.png"))
+    assert_png(plots.plot_mixtures(runs[1], tmp_path / "m.png", plots.PAPER_MIXTURE_EPISODES))
+
+
+def test_parent_folder_one_figure_per_kind(walker: Path, tmp_path: Path) -> None:
     msgs: list[str] = []
-    written = {p.name for p in plots.plot_dir(root, tmp_path, on_skip=msgs.append)}
-    assert {"eval_curve.png", "test_tasks.png"} <= written
-    assert "mixtures_stump-tracks_alp-gmm_seed0.png" in written
-    assert "alpha_stump-tracks_spalp_rb=-0.4_seed0.png" in written
-    assert not any("seed1" in n for n in written)  # teacher figures: first seed per label only
-    assert not any("random" in n for n in written if n.startswith("mixtures"))
+    written = {
+        p.name for p in plots.plot_dir(walker, tmp_path, on_skip=msgs.append, test_tasks=TEST_TASKS)
+    }
+    assert written == {
+        "eval_curve.png",
+        "test_tasks.png",
+        "mixtures_stump-tracks_alp-gmm_seed0.png",
+        "mixtures_stump-tracks_spalp_rb=-0.4_seed0.png",
+        "alpha_stump-tracks_spalp_rb=-0.4_seed0.png",
+    }
     for name in written:
         assert_png(tmp_path / name)
-    # The spalp label has two seeds: one line with n=2.
-    runs = [plots.load_training_run(p) for p in plots.find_training_runs(root)]
-    assert sorted(r.teacher_label for r in runs).count("spalp(rb=-0.4)") == 2
+    # The random teacher's (empty) fit log: skipped with a message.
+    assert msgs == [
+        "mixtures_stump-tracks_random_seed0.png skipped: stump-tracks | random | seed 0: no fit "
+        "log (the random teacher fits no mixture)"
+    ]
+    assert read_fits(walker / "random-s0")["episode"].size == 0
 
 
-def test_ball_layout_curve(tmp_path: Path) -> None:
-    run = tmp_path / "ball" / "alp-gmm-s0"
-    _write_train_run(run, "alp-gmm", env="ball-catching", episodes=120)
-    r = plots.load_training_run(run)
-    assert r.metric == "rates"
-    assert r.rate_columns == ["catch_rate_target", "catch_rate_uniform"]
-    written = {p.name for p in plots.plot_dir(run, tmp_path / "fig", on_skip=lambda m: None)}
-    assert written == {"eval_curve.png", "mixtures.png"}  # no test-task map for rates
-
-
-def test_fit_window_equals_window_alps_bit_for_bit(walker) -> None:
-    root, truths = walker
-    for name in ("alp-gmm", "spalp"):
-        final = plots.checkpoint_teachers(root / f"{name}-s0")[-1][1]
-        teacher = Teacher.load(final)
-        truth = truths[name]
-        fit_eps = [int(f["episode"]) for f in teacher.fits_]
-        assert fit_eps == truth["episode"]
-        for fit, X in zip(teacher.fits_, truth["X"], strict=True):
-            np.testing.assert_array_equal(plots.fit_window(teacher, fit), X)
-    # The synthetic reward made SPALP squash at some fits and not at others.
-    reg = [f["regularized"] for f in Teacher.load(final).fits_]
-    assert 0 < sum(reg) < len(reg)
-
-
-def test_mixtures_from_checkpoints_one_per_distinct_fit(walker) -> None:
-    root, truths = walker
-    data = plots.mixtures_from_checkpoints(root / "spalp-s0")
-    # Checkpoints every 60 episodes, fits every 40: each checkpoint's last fit.
-    expected = sorted({(ep // FIT_RATE) * FIT_RATE for ep in range(60, 361, 60)})
-    assert data["fit_episodes"].tolist() == expected
-    for i, e in enumerate(expected):
-        j = truths["spalp"]["episode"].index(e)
-        np.testing.assert_array_equal(data[f"fit{i}_X"], truths["spalp"]["X"][j])
-    assert data["task_high"].tolist() == [3.0, 6.0]
+def test_ball_catching_rates_and_three_task_dimensions(tmp_path: Path) -> None:
+    run = _train_run(tmp_path / "ball" / "spalp-s0", "spalp", env="ball-catching", episodes=120)
+    assert read_mixtures(run).task_space.names == ("phi", "r", "d")
+    written = {p.name for p in plots.plot_dir(run, tmp_path / "fig", on_skip=pytest.fail)}
+    assert written == {"eval_curve.png", "mixtures.png", "alpha.png"}  # no test-task map
+    for name in written:
+        assert_png(tmp_path / "fig" / name)
+    with pytest.raises(ValueError, match="% mastered"):
+        plots.plot_test_tasks([run], tmp_path / "t.png", TEST_TASKS["stump-tracks"])
 
 
 def test_bootstrap_only_run_skips_cleanly(tmp_path: Path) -> None:
-    run = tmp_path / "spalp-s0"
-    _write_train_run(run, "spalp", episodes=FIT_RATE - 1)
+    run = _train_run(tmp_path / "spalp-s0", "spalp", episodes=FIT_RATE - 1)
     msgs: list[str] = []
-    written = {p.name for p in plots.plot_dir(run, tmp_path / "fig", on_skip=msgs.append)}
-    assert written == {"eval_curve.png", "test_tasks.png"}
-    # No checkpoint (the first is at episode 60): both teacher figures say why they are skipped.
-    assert any("mixtures.png skipped" in m for m in msgs)
-    assert any("alpha.png skipped" in m for m in msgs)
-    # With a checkpoint in the bootstrap the message names it.
-    teacher = _teacher("spalp")
-    _drive(teacher, 30)
-    teacher.save(run / "checkpoints" / "teacher_3000.npz")
-    msgs.clear()
-    plots.plot_dir(run, tmp_path / "fig", on_skip=msgs.append)
-    assert any("no teacher fit yet (still in the bootstrap: 30 episodes" in m for m in msgs)
-    assert any("no SPALP fit yet" in m for m in msgs)
+    written = plots.plot_dir(run, tmp_path / "fig", on_skip=msgs.append, test_tasks=TEST_TASKS)
+    assert {p.name for p in written} == {"eval_curve.png", "test_tasks.png"}
+    assert any(m.startswith("mixtures.png skipped") and "no fit yet" in m for m in msgs), msgs
+    assert any(m.startswith("alpha.png skipped") and "no fit yet" in m for m in msgs), msgs
 
 
-def test_run_without_evaluation_rows_is_reported(tmp_path: Path) -> None:
-    run = tmp_path / "runs" / "random-s0"
-    run.mkdir(parents=True)
-    (run / "run.json").write_text(json.dumps({"env": "stump-tracks", "teacher": "random"}))
+def test_runs_without_evaluation_rows_are_reported(tmp_path: Path) -> None:
+    root = tmp_path / "runs"
+    _train_run(root / "random-s0", "random", n_eval=0, episodes=10)
+    spalp = _train_run(root / "spalp-s0", "spalp", n_eval=0)
+    (spalp / "evaluation.csv").write_text("step,percent_mastered\n", encoding="utf-8")
     msgs: list[str] = []
-    assert plots.plot_dir(tmp_path / "runs", tmp_path / "fig", on_skip=msgs.append) == []
-    assert any("no evaluation rows yet" in m for m in msgs)
-
-
-def _fake_model(step: int) -> SimpleNamespace:
-    return SimpleNamespace(num_timesteps=step)
-
-
-def test_snapshot_callback_writes_every_fit(tmp_path: Path) -> None:
-    teacher = _teacher("spalp")
-    path = tmp_path / "run" / "mixtures.npz"
-    cb = MixtureSnapshotCallback(path, teacher)
-    truth: list[np.ndarray] = []
-
-    def on_fit(t: Teacher) -> None:
-        n = t.history_.n
-        truth.append(np.column_stack([t.history_.tasks[n - t.fit_rate:n], t.window_alps()]))
-
-    step = 0
-    for ep in range(1, 201):
-        task = teacher.sample()
-        n_before = len(teacher.fits_)
-        teacher.update(task, _reward(task, ep))
-        if len(teacher.fits_) != n_before:
-            on_fit(teacher)
-        step += STEPS_PER_EPISODE
-        cb.model = _fake_model(step)
-        cb.on_step()
-    with np.load(path) as npz:
-        data = {k: npz[k] for k in npz.files}
-    assert data["fit_episodes"].tolist() == [40, 80, 120, 160, 200]
-    assert data["fit_steps"].tolist() == [e * STEPS_PER_EPISODE for e in (40, 80, 120, 160, 200)]
-    for i, X in enumerate(truth):
-        np.testing.assert_array_equal(data[f"fit{i}_X"], X)
-    np.testing.assert_array_equal(data["fit4_means"], teacher.gmm_.means)
-    assert not list(path.parent.glob("*.tmp"))  # the atomic write left no temporary file
-
-    # Resume from a checkpoint taken after fit 2 (episode 120): later snapshots are dropped.
-    state = tmp_path / "teacher_120.npz"
-    t2 = _teacher("spalp")
-    _drive(t2, 120)
-    t2.save(state)
-    resumed = MixtureSnapshotCallback(path, Teacher.load(state))
-    assert resumed.fit_episodes == [40, 80, 120]
-
-    # The run directory then plots from mixtures.npz (every fit) instead of the checkpoints.
-    run = tmp_path / "run"
-    (run / "run.json").write_text(json.dumps({"env": "stump-tracks", "teacher": "spalp"}))
-    write_csv(run / "evaluation.csv", ["step"], [[1000]])
-    out = plots.plot_training_mixtures(run, tmp_path / "m.png")
-    assert_png(out)
-
-
-def test_snapshot_callback_noop_for_random(tmp_path: Path) -> None:
-    teacher = _teacher("random")
-    cb = MixtureSnapshotCallback(tmp_path / "mixtures.npz", teacher)
-    _drive(teacher, 50)
-    cb.model = _fake_model(5000)
-    assert cb.on_step() is True
-    assert not (tmp_path / "mixtures.npz").exists()
-
-
-def test_snapshot_callback_in_sb3_training(tmp_path: Path) -> None:
-    """A real (tiny) SB3 run on the probe env: the callback sees the fits."""
-    from stable_baselines3 import SAC
-
-    from spalp.rl.probe import EchoTaskEnv
-    from spalp.rl.wrappers import CurriculumWrapper
-
-    env = EchoTaskEnv()
-    teacher = make("alp-gmm", env.task_space, fit_rate=20, k_range=(1, 2), seed=0)
-    wrapped = CurriculumWrapper(env, teacher)
-    model = SAC("MlpPolicy", wrapped, learning_starts=10_000, seed=0, device="cpu",
-                policy_kwargs={"net_arch": [8]})
-    cb = MixtureSnapshotCallback(tmp_path / "mixtures.npz", teacher)
-    model.learn(total_timesteps=300, callback=cb)
-    assert len(teacher.fits_) >= 1
-    with np.load(tmp_path / "mixtures.npz") as npz:
-        assert npz["fit_episodes"].tolist() == [int(f["episode"]) for f in teacher.fits_]
+    written = {
+        p.name
+        for p in plots.plot_dir(root, tmp_path / "fig", on_skip=msgs.append, test_tasks=TEST_TASKS)
+    }
+    # The teacher figures come from the fit log, whatever the evaluations.
+    assert written == {
+        "mixtures_stump-tracks_spalp_rb=-0.4_seed0.png",
+        "alpha_stump-tracks_spalp_rb=-0.4_seed0.png",
+    }
+    assert sum("no evaluation rows yet" in m for m in msgs) == 2
+    assert any(m.startswith("eval_curve.png skipped") for m in msgs)
+    with pytest.raises(ValueError, match=r"no run has evaluation\.csv rows yet"):
+        plots.plot_eval_curve([spalp], tmp_path / "e.png")
 
 
 def test_rl_sweep_gets_training_figures(tmp_path: Path) -> None:
-    """A sweep of RL runs (``RUN_DIR/summary.json``, the training in ``RUN_DIR/train``)."""
+    """A sweep of RL runs (``RUN_DIR/config.json``, the training in ``RUN_DIR/train``)."""
     sweep = tmp_path / "sweep"
-    run = sweep / "stump-tracks" / "alp-gmm" / "seed0"
-    _write_train_run(run / "train", "alp-gmm", episodes=120)
-    (sweep / "sweep.json").write_text("{}")
-    (run / "summary.json").write_text(json.dumps({"final_mastered": 0.0}))
+    spec = RunSpec(
+        kind="stump-tracks",
+        env={},
+        teacher={"name": "alp-gmm", "options": {}},
+        seed=0,
+        episodes=12000,
+        labels={"env": "walker", "teacher": "alp-gmm"},
+    )
+    run = sweep / "runs" / spec.relpath
+    _train_run(run / "train", "alp-gmm", episodes=120)
+    write_json(run / SPEC, spec.to_dict())
+    write_json(sweep / "sweep.json", {"runs": [str(spec.relpath)]})
+    written = plots.plot_dir(sweep, tmp_path / "fig", on_skip=pytest.fail, test_tasks=TEST_TASKS)
+    written = {p.name for p in written}
+    assert written == {"eval_curve.png", "test_tasks.png", "mixtures_walker_alp-gmm_seed0.png"}
+    assert_png(tmp_path / "fig" / "test_tasks.png")
+
+
+def test_fit_log_callback_in_sb3_training(tmp_path: Path) -> None:
+    """A real (tiny) SB3 run on the probe env: one fits.csv row and one mixtures.npz snapshot
+    per fit the teacher made, which the figures then draw."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import SAC
+
+    from spalp.rl.callbacks import FitLogCallback
+    from spalp.rl.probe import EchoTaskEnv
+    from spalp.rl.wrappers import CurriculumWrapper
+
+    space = TaskSpace([0.0, 0.0], [2.0, 1.0], names=("width", "height"))
+    env = EchoTaskEnv(space)
+    teacher = make("spalp", space, fit_rate=20, k_range=(1, 2), reward_range=(0.0, 20.0), seed=0)
+    seen: list[FitRecord] = []
+    teacher.add_fit_listener(seen.append)
+    model = SAC(
+        "MlpPolicy",
+        CurriculumWrapper(env, teacher),
+        learning_starts=10_000,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [8]},
+    )
+    run = tmp_path / "run"
+    model.learn(total_timesteps=300, callback=FitLogCallback(run, teacher))
+    assert len(seen) >= 2
+    fits, mixtures = read_fits(run), read_mixtures(run)
+    assert fits["episode"].tolist() == [r.episode for r in seen]
+    assert mixtures.episodes.tolist() == [r.episode for r in seen]
+    assert np.all(np.diff(fits["step"]) > 0) and fits["step"][-1] <= 300
+    for snap, record in zip(mixtures.snapshots, seen, strict=True):
+        np.testing.assert_array_equal(snap.X, record.window)
+    assert mixtures.task_space == space
+    write_json(
+        run / "run.json",
+        {"env": "probe", "teacher": "spalp", "seed": 0, "teacher_options": {"reward_bound": -0.4}},
+    )
+    assert_png(plots.plot_mixtures(run, tmp_path / "m.png"))
+    assert_png(plots.plot_alpha(run, tmp_path / "a.png"))
+
+
+def test_test_task_map_needs_the_tasks(walker: Path, tmp_path: Path) -> None:
+    """Without the test tasks' coordinates the map is skipped, saying why; with them, the
+    mastered tasks are those the run's evaluation counted (its top returns)."""
     msgs: list[str] = []
-    written = {p.name for p in plots.plot_dir(sweep, tmp_path / "fig", on_skip=msgs.append)}
-    assert {"eval_curve.png", "test_tasks.png", "squash.png"} <= written
-    assert "mixtures_stump-tracks_alp-gmm_seed0.png" in written
+    written = plots.plot_dir(walker / "alp-gmm-s0", tmp_path, on_skip=msgs.append)
+    assert {p.name for p in written} == {"eval_curve.png", "mixtures.png"}
+    assert msgs == [
+        "test_tasks.png skipped: the runs' records do not hold the stump-tracks test tasks' "
+        "coordinates (pass them to plot_dir as test_tasks)"
+    ]
+    with pytest.raises(ValueError, match="2 names"):
+        plots.MasteryTasks(np.zeros((3, 2)), ["a"])
+    from spalp.plots.tasks import _panel
+
+    panel = _panel(read_run(walker / "alp-gmm-s0"), TEST_TASKS["stump-tracks"])
+    np.testing.assert_array_equal(panel.mastered, panel.returns > 230.0)
+    assert panel.threshold == 230.0 and panel.step == 18000

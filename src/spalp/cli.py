@@ -115,7 +115,7 @@ def _cmd_table1(args: argparse.Namespace) -> int:
 
 def _plot(path: Path) -> list[Path]:
     try:
-        from spalp.experiments.plots import plot_dir
+        from spalp.plots import plot_dir
     except ImportError as exc:
         print(f"(no figures: {exc}; install the 'plot' extra)", file=sys.stderr)
         return []
@@ -315,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     for add in (_add_toy_parser, _add_table1_parser, _add_sweep_parser, _add_results_parser):
         add(sub)
     for module, fns in (
-        ("spalp.experiments.plots", ("add_plot_parser",)),
+        ("spalp.plots.cli", ("add_plot_parser",)),
         ("spalp.rl.cli", ("add_train_parser", "add_evaluate_parser")),
     ):
         try:

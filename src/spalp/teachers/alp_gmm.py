@@ -27,7 +27,7 @@ from spalp.teachers.base import Teacher
 from spalp.teachers.fits import FitRecord
 from spalp.teachers.registry import register
 
-__all__ = ["ALPGMM"]
+__all__ = ["ALPGMM", "SmallFitWindowWarning"]
 
 _OUT_OF_RANGE = ("clip", "error")
 #: The ALP column of a fit is scaled by a power of two when its largest value exceeds
@@ -37,6 +37,24 @@ ALP_FIT_EXPONENT = 64
 #: mixture's second moments of raw task units must stay finite.
 RAW_TASK_LIMIT = 1e100
 _GMM_KEYS = ("gmm_weights", "gmm_means", "gmm_covariances", "gmm_scores")
+
+
+class SmallFitWindowWarning(UserWarning):
+    """The fit window has too few episodes for the largest mixture asked for."""
+
+
+def _warn_small_window(fit_rate: int, k_max: int, dim: int) -> None:
+    """Warn when a ``k_max``-component mixture would get fewer than ``dim + 2`` window rows per
+    component (each component has a ``(dim + 1)``-dimensional mean and covariance to fit)."""
+    per = dim + 2
+    if fit_rate < k_max * per:
+        warnings.warn(
+            f"k_range goes up to {k_max} components, but each fit sees only fit_rate = {fit_rate} "
+            f"episodes: fewer than {per} per component in d = {dim} (the EM overfits such "
+            f"windows); consider k_range = (2, {max(2, fit_rate // per)}) or a larger fit_rate",
+            SmallFitWindowWarning,
+            stacklevel=3,
+        )
 
 
 def _positive_int(name: str, value: Any) -> int:
@@ -137,6 +155,7 @@ class ALPGMM(Teacher):
         if not 1 <= k_lo <= k_hi:
             raise ValueError(f"k_range must satisfy 1 <= min <= max, got {k_range!r}")
         self.k_range = (k_lo, k_hi)
+        _warn_small_window(self.fit_rate, k_hi, task_space.dim)
         for name, value, allowed in (
             ("criterion", criterion, CRITERIA),
             ("covariance_type", covariance_type, COVARIANCE_TYPES),
