@@ -288,8 +288,8 @@ def test_test_task_map_needs_the_tasks(walker: Path, tmp_path: Path) -> None:
     written = plots.plot_dir(walker / "alp-gmm-s0", tmp_path, on_skip=msgs.append)
     assert {p.name for p in written} == {"eval_curve.png", "mixtures.png"}
     assert msgs == [
-        "test_tasks.png skipped: the runs' records do not hold the stump-tracks test tasks' "
-        "coordinates (pass them to plot_dir as test_tasks)"
+        "test_tasks.png skipped: the stump-tracks runs hold no test_set.json (written by spalp "
+        "train since records format 1); pass the test tasks to plot_dir as test_tasks"
     ]
     with pytest.raises(ValueError, match="2 names"):
         plots.MasteryTasks(np.zeros((3, 2)), ["a"])

@@ -134,3 +134,16 @@ def test_teacher_labels_round_trip(options, label):
     name, rb = parse_teacher_label(label)
     assert name == "spalp" and rb == options.get("reward_bound")
     assert parse_teacher_label("alp-gmm") == ("alp-gmm", None)
+
+
+def test_a_training_records_its_test_tasks_and_spalp_plot_draws_them(rl_run, tmp_path):
+    pytest.importorskip("matplotlib")
+    from spalp.plots import plot_dir
+    from spalp.rl.test_sets import load_test_set
+
+    data = read_run(rl_run).test_set()
+    assert data["metric"] == "mastery" and data["threshold"] == 230.0
+    original, _ = load_test_set("stump_tracks_original_test_set.json")
+    assert np.array_equal(data["sets"]["test"], original[:2])  # [evaluation] n_tasks = 2
+    written = {p.name for p in plot_dir(rl_run, tmp_path)}
+    assert {"eval_curve.png", "test_tasks.png", "mixtures.png", "alpha.png"} <= written

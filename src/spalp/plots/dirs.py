@@ -5,8 +5,8 @@
 
 - ``curves.png``: % mastered over episodes of the toy runs (mean +- SE over seeds);
 - ``eval_curve.png``: the test-set evaluations of the RL runs (walker, ball catching);
-- ``test_tasks.png``: the walker runs' test tasks at their last evaluation, when the caller
-  passes the test tasks (``test_tasks=``; the run records do not hold their coordinates);
+- ``test_tasks.png``: the walker runs' test tasks at their last evaluation (from the runs'
+  ``test_set.json``, or the ``test_tasks=`` the caller passes);
 - per (environment, teacher) label, for its lowest seed: ``mixtures_<stem>.png`` (a teacher
   that fits mixtures) and ``alpha_<stem>.png`` (SPALP), ``<stem>`` being
   ``<env>_<teacher>_seed<k>``; a path that is itself a run writes ``mixtures.png`` and
@@ -131,19 +131,29 @@ def _rl_figures(
             kinds.setdefault(r.kind, []).append(r)
     for kind, group in kinds.items():
         name = "test_tasks.png" if len(kinds) == 1 else f"test_tasks_{slug(kind)}.png"
-        if kind not in test_tasks:
+        tasks = test_tasks.get(kind) or _recorded_tasks(group)
+        if tasks is None:
             skip(
-                f"{name} skipped: the runs' records do not hold the {kind} test tasks' "
-                "coordinates (pass them to plot_dir as test_tasks)"
+                f"{name} skipped: the {kind} runs hold no test_set.json (written by spalp train "
+                "since records format 1); pass the test tasks to plot_dir as test_tasks"
             )
             continue
         _try(
             written,
             skip,
             name,
-            lambda g=group, k=kind, n=name: plot_test_tasks(g, out_dir / n, test_tasks[k]),
+            lambda g=group, t=tasks, n=name: plot_test_tasks(g, out_dir / n, t),
         )
     return written
+
+
+def _recorded_tasks(group: list[RunRecord]) -> MasteryTasks | None:
+    """The mastery test tasks the first run of ``group`` recorded (``test_set.json``), if any."""
+    for record in group:
+        data = record.test_set()
+        if data is not None and data.get("metric") == "mastery" and "test" in data["sets"]:
+            return MasteryTasks(data["sets"]["test"], data["names"], data.get("threshold"))
+    return None
 
 
 def _teacher_figures(record: RunRecord, out_dir: Path, single: bool, skip: Skip) -> list[Path]:

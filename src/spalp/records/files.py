@@ -12,6 +12,8 @@ holds files from this list; no other module spells a run file's name:
 ``curve.csv``                 the toy's % mastered curve: ``episode, mastered``
 ``evaluation.csv``            RL test-set evaluations, one row per evaluation: ``step, ...``
 ``reevaluation.csv``          rows of ``spalp evaluate``
+``test_set.json``             an RL run's test tasks: ``{"metric", "names", "threshold",
+                              "sets": {name: [[task], ...]}}`` (task units)
 ``fits.csv``                  one row per teacher fit (:mod:`spalp.records.fits`)
 ``mixtures.npz``              each fit's mixture and fit window (:mod:`spalp.records.fits`)
 ``teacher_state.npz``         the final teacher (``Teacher.load`` reads it)
@@ -59,6 +61,7 @@ __all__ = [
     "SWEEP",
     "TABLE",
     "TEACHER_STATE",
+    "TEST_SET",
     "RecordsFormatError",
     "check_format",
     "checkpoint_file",
@@ -81,6 +84,7 @@ FAILED = "failed.json"
 CURVE = "curve.csv"
 EVALUATION = "evaluation.csv"
 REEVALUATION = "reevaluation.csv"
+TEST_SET = "test_set.json"
 FITS = "fits.csv"
 MIXTURES = "mixtures.npz"
 TEACHER_STATE = "teacher_state.npz"

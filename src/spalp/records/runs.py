@@ -29,6 +29,7 @@ from spalp.records.files import (
     SETTINGS,
     SPEC,
     SUMMARY,
+    TEST_SET,
     check_format,
     read_csv,
     read_json,
@@ -116,6 +117,16 @@ class RunRecord:
     def fits(self) -> dict[str, np.ndarray] | None:
         """``fits.csv``'s columns, or ``None`` for a run without a fit log (random teacher)."""
         return read_fits(self.data_dir) if (self.data_dir / FITS).is_file() else None
+
+    def test_set(self) -> dict[str, Any] | None:
+        """``test_set.json`` (an RL run's test tasks, names, threshold), or ``None`` without it."""
+        path = self.data_dir / TEST_SET
+        if not path.is_file():
+            return None
+        data = read_json(path)
+        if not isinstance(data, dict) or not isinstance(data.get("sets"), dict):
+            raise ValueError(f"{path} is not a test-set record (needs a 'sets' table)")
+        return data
 
     def mixtures(self) -> Mixtures | None:
         """``mixtures.npz``, or ``None`` without it."""

@@ -11,10 +11,12 @@ sets in order.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from spalp.records import TEST_SET, write_json
 from spalp.rl.environment import env_kwargs, make_env
 from spalp.rl.eval_logs import EvaluationLog, RateLog
 from spalp.rl.metrics import EvaluationResult, SuccessEvaluation
@@ -80,6 +82,14 @@ class Evaluator:
                 key: first_tasks(name, n, profile.name) for key, name in profile.test_sets.items()
             }
             self.threshold = None
+
+    def write_record(self, run_dir: Path) -> Path:
+        """``run_dir/test_set.json``: the tasks this evaluator runs, for readers of the run."""
+        return write_json(run_dir / TEST_SET, {
+            "metric": self.profile.metric, "names": list(self.profile.task_space.names),
+            "threshold": self.threshold,
+            "sets": {name: tasks.tolist() for name, tasks in self.sets.items()},
+        })  # fmt: skip
 
     def predictor(self, model: SAC) -> Predict:
         """The policy of ``model`` as ``predict(obs) -> actions`` (fresh noise generator)."""

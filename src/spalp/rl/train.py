@@ -195,6 +195,7 @@ def _train_locked(
         learning_starts=plan.cfg["sac"]["learning_starts"], max_episode_steps=max_episode_steps,
     )  # fmt: skip
     _write_run_file(run_dir, profile, plan, options, s)
+    evaluator.write_record(run_dir)
     log = evaluator.log(run_dir / EVAL_FILE)
     _learn(profile, run_dir, plan, teacher, evaluator, log, s)
     _write_summary(run_dir, profile, teacher_key, options, s)
