@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ _spec.loader.exec_module(record)
 
 
 def _close(actual, expected, what):
-    if what.endswith(".mixtures"):
+    if what.endswith(".mixtures") or re.search(r"\.fits\[\d+\]$", what):
         actual = {k: v for k, v in actual.items() if k in expected}  # newer files hold more
     if what.endswith("_X"):  # (shape, column sums): main stored the window as float32
         assert actual[0] == expected[0], what

@@ -7,7 +7,7 @@ same files:
 
 ``fits.csv``
     one row per fit, the teacher's fit-log values: ``episode, k, mean_alp, criterion`` (SPALP
-    adds ``alpha, regularized, mean_reward``).
+    adds ``alpha, regularized, mean_reward`` and its bound ``reward_bound``).
 ``mixtures.npz``
     ``fit_episodes`` (n,) int64; ``task_low``, ``task_high`` (d,) and ``task_names`` (d,) of the
     task space; per fit ``i``: ``fit{i}_X`` (w, d + 1), the fit window (unit-cube tasks, then the
@@ -51,7 +51,10 @@ class FitLog:
 
     def __call__(self, record: FitRecord) -> None:
         """Keep ``record`` (the listener interface)."""
-        self.rows.append(dict(record.log))
+        row = dict(record.log)
+        if record.reward_bound is not None:
+            row["reward_bound"] = float(record.reward_bound)
+        self.rows.append(row)
         arrays = {"X": record.window}
         if record.has_mixture:
             arrays.update(

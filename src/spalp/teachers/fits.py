@@ -40,6 +40,7 @@ class FitRecord:
     alpha: SPALP's squashing parameter for this fit (``inf`` while squashing is off); ``None``
         for teachers without one.
     regularized: whether SPALP's squashing was on; ``None`` for teachers without it.
+    reward_bound: SPALP's bound ``r_b``; ``None`` for teachers without one.
     log: the fit's row of the teacher's fit log (``fits_``): name -> float, e.g. ``episode``,
         ``k``, ``mean_alp``, ``criterion`` (and SPALP's ``alpha``, ``regularized``,
         ``mean_reward``). This is what ``fits.csv`` holds.
@@ -56,6 +57,7 @@ class FitRecord:
     covariances: np.ndarray | None = None
     alpha: float | None = None
     regularized: bool | None = None
+    reward_bound: float | None = None
     log: Mapping[str, float] = field(default_factory=dict)
 
     @property

@@ -163,7 +163,11 @@ class SPALP(ALPGMM):
         return rec
 
     def _record_extras(self) -> dict[str, Any]:
-        return {"alpha": float(self.alpha_), "regularized": bool(self.regularized_)}
+        return {
+            "alpha": float(self.alpha_),
+            "regularized": bool(self.regularized_),
+            "reward_bound": float(self.reward_bound),
+        }
 
     def metrics(self) -> dict[str, float]:
         out = super().metrics()
