@@ -114,14 +114,14 @@ def _cmd_table1(args: argparse.Namespace) -> int:
 
 
 def _plot(path: Path) -> list[Path]:
+    """The figures of ``path``, or none (saying why) without matplotlib."""
     try:
         from spalp.plots import plot_dir
-    except ImportError as exc:
+
+        return plot_dir(path)
+    except ImportError as exc:  # matplotlib is imported only when the first figure is drawn
         print(f"(no figures: {exc}; install the 'plot' extra)", file=sys.stderr)
         return []
-    return plot_dir(path)
-
-
 
 
 def _cmd_results(args: argparse.Namespace) -> int:
