@@ -406,3 +406,25 @@ def test_resume_with_fewer_steps_than_the_checkpoint_is_refused(tmp_path, tiny_c
     assert rl_cli(*base, "--steps", "600", "--resume") == 2
     assert "below the newest checkpoint" in capsys.readouterr().err
     assert rl_cli(*base, "--steps", "1000", "--resume") == 0  # already there: nothing to do
+
+
+def test_checkpoints_keep_vec_normalize_statistics(tmp_path):
+    """With a VecNormalize in the stack, each checkpoint saves its statistics (newest kept)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    teacher = make("alp-gmm", SPACE, seed=0, fit_rate=5, reward_range=(0, 20))
+    venv = make_curriculum_vec_env(lambda: EchoTaskEnv(SPACE, 2, 6), teacher, 2, seed=0)
+    normalized = VecNormalize(venv, norm_obs=True, norm_reward=True)
+    model = SAC("MlpPolicy", normalized, learning_starts=10**6, buffer_size=500, seed=0,
+                device="cpu", policy_kwargs={"net_arch": [8]})  # fmt: skip
+    ckpt = CurriculumCheckpointCallback(tmp_path / "ckpt", teacher, venv, save_freq=100)
+    model.learn(200, callback=ckpt)
+    state = latest_checkpoint(tmp_path / "ckpt")
+    assert state["vecnormalize"].endswith("vecnormalize_200.pkl")
+    assert sorted(p.name for p in (tmp_path / "ckpt").glob("vecnormalize_*")) == [
+        "vecnormalize_200.pkl"
+    ]
+    restored = VecNormalize.load(state["vecnormalize"], venv)
+    np.testing.assert_array_equal(restored.obs_rms.mean, normalized.obs_rms.mean)
+    assert restored.obs_rms.count == normalized.obs_rms.count > 0
+    normalized.close()

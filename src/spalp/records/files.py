@@ -20,7 +20,8 @@ holds files from this list; no other module spells a run file's name:
 ``sweep.json``                a sweep directory's list of run specs (beside ``runs/``)
 ``table.md``                  a sweep directory's results table (``spalp toy`` / ``sweep``)
 ``checkpoints/``              ``model_<step>.zip``, ``teacher_<step>.npz``, ``state_<step>.json``,
-                              ``replay_buffer_<step>.pkl``, ``latest.json``
+                              ``replay_buffer_<step>.pkl``, ``vecnormalize_<step>.pkl``,
+                              ``latest.json``
 ============================  ===============================================================
 
 One JSON convention: UTF-8, two-space indent, sorted keys, a final newline, non-finite floats
@@ -102,6 +103,7 @@ _CHECKPOINT_SUFFIX = {
     "teacher": ".npz",
     "state": ".json",
     "replay_buffer": ".pkl",
+    "vecnormalize": ".pkl",
 }
 
 

@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -49,7 +50,7 @@ def latest_checkpoint(save_dir: str | os.PathLike[str]) -> dict[str, Any] | None
         return None
     pointer = read_json(latest)
     state = read_json(save_dir / pointer["state"])
-    for key in ("model", "teacher", "replay_buffer"):
+    for key in ("model", "teacher", "replay_buffer", "vecnormalize"):
         if state.get(key):
             state[key] = str(save_dir / state[key])
             if not Path(state[key]).is_file():
@@ -76,9 +77,14 @@ class TeacherLoggerCallback(BaseCallback):
         self.teacher, self.curriculum, self.prefix = teacher, curriculum, prefix
 
     def record(self) -> None:
-        """Record the metrics now (SB3 writes them at its next ``dump``)."""
+        """Record the metrics now (SB3 writes them at its next ``dump``).
+
+        Non-finite values are left out rather than drawn as spikes: SPALP's ``alpha`` is ``inf``
+        while its squashing is off, which ``teacher/regularized`` (0) shows.
+        """
         for name, value in self.teacher.metrics().items():
-            self.logger.record(f"{self.prefix}{name}", float(value))
+            if math.isfinite(value):
+                self.logger.record(f"{self.prefix}{name}", float(value))
         if self.curriculum is not None:
             self.logger.record("curriculum/episodes", self.curriculum.n_reported_)
             last = getattr(self.curriculum, "last_task_", None)
@@ -97,9 +103,11 @@ class CurriculumCheckpointCallback(BaseCallback):
     """Save model, teacher and curriculum state under ``save_dir`` with the step in the names.
 
     Files: ``model_<step>.zip``, ``teacher_<step>.npz``, ``state_<step>.json`` (step counter, tasks
-    in flight, file names), optionally ``replay_buffer_<step>.pkl`` (only the newest is kept), then
-    ``latest.json`` pointing at the state file, written last and atomically: a checkpoint is
-    complete once ``latest.json`` names it.
+    in flight, file names), optionally ``replay_buffer_<step>.pkl`` (only the newest is kept), and
+    ``vecnormalize_<step>.pkl`` when a ``VecNormalize`` is in the model's env stack (its running
+    statistics, SB3's format; reload them with ``VecNormalize.load(path, venv)``; only the newest
+    is kept), then ``latest.json`` pointing at the state file, written last and atomically: a
+    checkpoint is complete once ``latest.json`` names it.
 
     Parameters
     ----------
@@ -163,11 +171,13 @@ class CurriculumCheckpointCallback(BaseCallback):
         if self.save_replay_buffer:
             buffer_name = checkpoint_file("replay_buffer", step)
             self.model.save_replay_buffer(d / buffer_name)
+        normalize_name = self._save_vec_normalize(d, step)
         state = {
             "step": int(step),
             "model": model_name,
             "teacher": teacher_name,
             "replay_buffer": buffer_name,
+            "vecnormalize": normalize_name,
             "teacher_episodes": int(getattr(self.teacher, "n_episodes_", 0)),
             "curriculum": self.curriculum.state_dict() if self.curriculum is not None else None,
             **self.extra,
@@ -179,14 +189,27 @@ class CurriculumCheckpointCallback(BaseCallback):
         self._prune(step)
         return state_path
 
+    def _save_vec_normalize(self, d: Path, step: int) -> str | None:
+        """``VecNormalize`` statistics (SB3's own file) when one is in the model's env stack."""
+        from stable_baselines3.common.vec_env import unwrap_vec_normalize
+
+        env = self.model.get_env()
+        normalize = unwrap_vec_normalize(env) if env is not None else None
+        if normalize is None:
+            return None
+        name = checkpoint_file("vecnormalize", step)
+        normalize.save(str(d / name))
+        return name
+
     def _prune(self, step: int) -> None:
         if self.keep_models > 0:
             for s, p in checkpoint_steps(self.save_dir, "model")[: -self.keep_models]:
                 if s != step:
                     p.unlink(missing_ok=True)
-        for s, p in checkpoint_steps(self.save_dir, "replay_buffer"):
-            if s != step:
-                p.unlink(missing_ok=True)
+        for kind in ("replay_buffer", "vecnormalize"):  # large, or useless once superseded
+            for s, p in checkpoint_steps(self.save_dir, kind):
+                if s != step:
+                    p.unlink(missing_ok=True)
 
 
 class TestSetEvalCallback(EventCallback):
