@@ -215,12 +215,18 @@ def _add_toy_parser(sub: argparse._SubParsersAction) -> None:
     toy.add_argument(
         "--cubes", **_flag(S, "cubes"), help="cubes per dimension (default 10 for d=2, 5 for d=3)"
     )
-    toy.add_argument("--growth", choices=S["growth"].choices)
+    toy.add_argument(
+        "--growth", choices=S["growth"].choices,
+        help="how a cube's competence grows with practice (default linear)",
+    )  # fmt: skip
     toy.add_argument(
         "--transfer", action=argparse.BooleanOptionalAction, default=None,
         help="transfer learning between cubes (--no-transfer: off, overriding the file)",
     )  # fmt: skip
-    toy.add_argument("--unlock", choices=S["unlock"].choices)
+    toy.add_argument(
+        "--unlock", choices=S["unlock"].choices,
+        help="which mastered neighbours unlock a cube (default face)",
+    )  # fmt: skip
     toy.add_argument("--episodes", **_flag(S, "episodes"), help="episodes per run")
     toy.add_argument("--seeds", nargs="+", **_flag(S, "seeds"), help="seeds (default 0 1 2)")
     toy.add_argument("--out", **_flag(S, "out"), help="sweep directory")
@@ -292,7 +298,9 @@ def _add_results_parser(sub: argparse._SubParsersAction) -> None:
     res = sub.add_parser(
         "results", help="table of the runs under a folder: a sweep, toy runs, spalp train runs"
     )
-    res.add_argument("dir")
+    res.add_argument(
+        "dir", help="a sweep or toy output folder, a spalp train directory, or a folder of them"
+    )
     res.add_argument(
         "--metric", nargs="+", help="metric column(s) (default final_mastered, else all)"
     )

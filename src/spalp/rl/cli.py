@@ -71,7 +71,10 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--out", type=flag_type(OUT, "out"), required=True, help="run directory")
     p.add_argument("--config", default=None, help="TOML / YAML / JSON config file")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
+    p.add_argument(
+        "--vec-env", choices=("dummy", "subproc"), default="dummy",
+        help="env workers in this process (dummy, default) or one process each (subproc)",
+    )  # fmt: skip
     p.add_argument(
         "--torch-threads", type=flag_type(TORCH_THREADS, "torch_threads"), default=1,
         metavar="N", help="torch threads while training (default 1: faster for these small "
