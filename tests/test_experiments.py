@@ -47,7 +47,8 @@ def test_run_directory_layout(tmp_path):
     assert curve[-1, 1] == summary["final_mastered"]
     header = (run / "fits.csv").read_text().splitlines()[0].split(",")
     assert header == [
-        "episode", "k", "mean_alp", "criterion", "alpha", "regularized", "mean_reward"
+        "episode", "k", "mean_alp", "criterion", "alpha", "regularized", "mean_reward",
+        "reward_bound",
     ]  # fmt: skip
     with np.load(run / "mixtures.npz", allow_pickle=False) as mix:
         np.testing.assert_array_equal(mix["fit_episodes"], np.arange(100, 1201, 100))

@@ -20,6 +20,19 @@ import numpy as np
 
 from spalp.schema import check_int
 from spalp.tasks import TaskSpace
+from spalp.teachers._alp_params import (
+    OUT_OF_RANGE,
+    RAW_TASK_LIMIT,
+    SmallFitWindowWarning,
+    check_choices,
+    check_em_tolerances,
+    check_fraction,
+    check_k_range,
+    check_numpy_backend,
+    check_raw_task_bounds,
+    check_reward_range,
+    warn_small_window,
+)
 from spalp.teachers._checks import get_bool, get_float_array, get_int, get_real, mixture_problem
 from spalp.teachers._gmm import BACKENDS, COVARIANCE_TYPES, CRITERIA, Mixture, fit_best_mixture
 from spalp.teachers._history import MIN_NEIGHBOURS, TIE_RULES, EpisodeHistory
@@ -27,38 +40,12 @@ from spalp.teachers.base import Teacher
 from spalp.teachers.fits import FitRecord
 from spalp.teachers.registry import register
 
-__all__ = ["ALPGMM", "SmallFitWindowWarning"]
+__all__ = ["ALPGMM", "RAW_TASK_LIMIT", "SmallFitWindowWarning"]
 
-_OUT_OF_RANGE = ("clip", "error")
 #: The ALP column of a fit is scaled by a power of two when its largest value exceeds
 #: ``2**ALP_FIT_EXPONENT`` (only ever without a ``reward_range``), so that the EM stays finite.
 ALP_FIT_EXPONENT = 64
-#: With ``normalize_tasks=False`` the task bounds must lie within +-this: squared distances and the
-#: mixture's second moments of raw task units must stay finite.
-RAW_TASK_LIMIT = 1e100
 _GMM_KEYS = ("gmm_weights", "gmm_means", "gmm_covariances", "gmm_scores")
-
-
-class SmallFitWindowWarning(UserWarning):
-    """The fit window has too few episodes for the largest mixture asked for."""
-
-
-def _warn_small_window(fit_rate: int, k_max: int, dim: int) -> None:
-    """Warn when a ``k_max``-component mixture would get fewer than ``dim + 2`` window rows per
-    component (each component has a ``(dim + 1)``-dimensional mean and covariance to fit)."""
-    per = dim + 2
-    if fit_rate < k_max * per:
-        warnings.warn(
-            f"k_range goes up to {k_max} components, but each fit sees only fit_rate = {fit_rate} "
-            f"episodes: fewer than {per} per component in d = {dim} (the EM overfits such "
-            f"windows); consider k_range = (2, {max(2, fit_rate // per)}) or a larger fit_rate",
-            SmallFitWindowWarning,
-            stacklevel=3,
-        )
-
-
-def _positive_int(name: str, value: Any) -> int:
-    return check_int(name, value, ge=1)
 
 
 @register("alp-gmm", "alpgmm", "alp_gmm")
@@ -141,72 +128,30 @@ class ALPGMM(Teacher):
         seed: int | None = None,
     ):
         super().__init__(task_space, seed=seed)
-        self.fit_rate = _positive_int("fit_rate", fit_rate)
-        self.bootstrap = None if bootstrap is None else _positive_int("bootstrap", bootstrap)
-        if not 0.0 <= float(random_ratio) <= 1.0:
-            raise ValueError(f"random_ratio must be in [0, 1], got {random_ratio!r}")
-        self.random_ratio = float(random_ratio)
-        try:
-            k_lo, k_hi = (int(k) for k in k_range)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"k_range must be a pair (min, max) of integers, got {k_range!r}"
-            ) from exc
-        if not 1 <= k_lo <= k_hi:
-            raise ValueError(f"k_range must satisfy 1 <= min <= max, got {k_range!r}")
-        self.k_range = (k_lo, k_hi)
-        _warn_small_window(self.fit_rate, k_hi, task_space.dim)
-        for name, value, allowed in (
-            ("criterion", criterion, CRITERIA),
-            ("covariance_type", covariance_type, COVARIANCE_TYPES),
-            ("gmm_backend", gmm_backend, BACKENDS),
-            ("out_of_range", out_of_range, _OUT_OF_RANGE),
-            ("nn_ties", nn_ties, TIE_RULES),
-        ):
-            if value not in allowed:
-                raise ValueError(f"unknown {name} {value!r}; allowed: {', '.join(allowed)}")
-        if gmm_backend == "numpy" and (covariance_type != "full" or n_init != 1):
-            raise ValueError(
-                "gmm_backend='numpy' fits full covariances with one EM init; use "
-                "gmm_backend='sklearn' for other covariance types or n_init > 1"
-            )
+        self.fit_rate = check_int("fit_rate", fit_rate)
+        self.bootstrap = None if bootstrap is None else check_int("bootstrap", bootstrap)
+        self.random_ratio = check_fraction("random_ratio", random_ratio)
+        self.k_range = check_k_range(k_range)
+        warn_small_window(self.fit_rate, self.k_range[1], task_space.dim)
+        check_choices(
+            criterion=(criterion, CRITERIA), covariance_type=(covariance_type, COVARIANCE_TYPES),
+            gmm_backend=(gmm_backend, BACKENDS), out_of_range=(out_of_range, OUT_OF_RANGE),
+            nn_ties=(nn_ties, TIE_RULES),
+        )  # fmt: skip
+        check_numpy_backend(gmm_backend, covariance_type, n_init)
         self.criterion = criterion
         self.covariance_type = covariance_type
         self.gmm_backend = gmm_backend
         self.out_of_range = out_of_range
         self.nn_ties = nn_ties
-        self.n_init = _positive_int("n_init", n_init)
-        self.max_iter = _positive_int("max_iter", max_iter)
-        if not float(tol) > 0 or not float(reg_covar) >= 0:
-            raise ValueError(
-                f"need tol > 0 and reg_covar >= 0, got tol={tol!r}, reg_covar={reg_covar!r}"
-            )
-        self.tol = float(tol)
-        self.reg_covar = float(reg_covar)
-        self.max_history = (
-            None if max_history is None else _positive_int("max_history", max_history)
-        )
+        self.n_init = check_int("n_init", n_init)
+        self.max_iter = check_int("max_iter", max_iter)
+        self.tol, self.reg_covar = check_em_tolerances(tol, reg_covar)
+        self.max_history = None if max_history is None else check_int("max_history", max_history)
         self.normalize_tasks = bool(normalize_tasks)
-        reach = float(np.max(np.abs(np.concatenate([task_space.low, task_space.high]))))
-        if not self.normalize_tasks and reach > RAW_TASK_LIMIT:
-            raise ValueError(
-                f"normalize_tasks=False needs task bounds within +-{RAW_TASK_LIMIT:g} (squared "
-                f"distances must stay finite), got {task_space!r}; use normalize_tasks=True"
-            )
-        if reward_range is not None:
-            try:
-                lo, hi = (float(v) for v in reward_range)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(
-                    f"reward_range must be a pair (low, high), got {reward_range!r}"
-                ) from exc
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi and np.isfinite(hi - lo)):
-                raise ValueError(
-                    f"reward_range needs finite low < high with a finite width high - low, "
-                    f"got {reward_range!r}"
-                )
-            reward_range = (lo, hi)
-        self.reward_range = reward_range
+        if not self.normalize_tasks:
+            check_raw_task_bounds(task_space)
+        self.reward_range = check_reward_range(reward_range)
         self._warned_clip = False
         self._reset_state()
 
