@@ -66,3 +66,17 @@ def test_imports_run_down_the_layers(part, rel, path):
         assert (part, target) not in APART, f"{rel} imports {module}: these layers stay apart"
         if part == "plots":
             assert target in PLOTS_MAY_IMPORT, f"{rel} imports {module}: plots read records only"
+
+
+#: Rooms stay small enough to read: lines per source file, lines per function.
+MAX_FILE_LINES, MAX_FUNCTION_LINES = 600, 80
+
+
+@pytest.mark.parametrize("part,rel,path", list(_modules()), ids=lambda v: str(v))
+def test_files_and_functions_stay_small(part, rel, path):
+    text = path.read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= MAX_FILE_LINES, f"{rel}: split it by concern"
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            length = node.end_lineno - node.lineno + 1
+            assert length <= MAX_FUNCTION_LINES, f"{rel}: {node.name} has {length} lines"

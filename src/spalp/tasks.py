@@ -3,6 +3,8 @@
 A task is a point of a box ``[low, high]`` in ``d`` dimensions, in the units of the environment
 (for example stump height in metres). Teachers work internally in the unit cube ``[0, 1]^d``;
 :class:`TaskSpace` maps between the two and validates tasks coming from the outside.
+:meth:`TaskSpace.from_box` and :meth:`TaskSpace.to_box` convert to and from ``gymnasium.spaces.Box``
+(Gymnasium is imported only by those two methods).
 """
 
 from __future__ import annotations
@@ -93,6 +95,75 @@ class TaskSpace:
         """The unit cube ``[0, 1]^dim``."""
         dim = check_int("dim", dim, ge=1)
         return cls(np.zeros(dim), np.ones(dim), names=names)
+
+    @classmethod
+    def from_box(cls, box: Any, names: Sequence[str] | None = None) -> TaskSpace:
+        """The task space of a ``gymnasium.spaces.Box``.
+
+        Parameters
+        ----------
+        box:
+            A 1-D Box of shape ``(d,)`` with a floating-point dtype and finite bounds
+            (``low < high`` in every dimension). The bounds are converted to float64 exactly, so a
+            float32 Box gives the float32 values of its bounds.
+        names:
+            Optional names of the ``d`` parameters (a Box has none).
+
+        Raises ``TypeError`` if ``box`` is not a Gymnasium Box and ``ValueError`` if it is not 1-D,
+        not floating-point or not bounded. Gymnasium is imported only here (and in :meth:`to_box`).
+        """
+        box_cls = _gymnasium_box_class(required=False)
+        if box_cls is None or not isinstance(box, box_cls):
+            raise TypeError(
+                f"TaskSpace.from_box needs a gymnasium.spaces.Box, got {type(box).__name__}: "
+                f"{box!r}"
+            )
+        if len(box.shape) != 1:
+            raise ValueError(f"TaskSpace.from_box needs a 1-D Box, got shape {box.shape}: {box!r}")
+        if np.dtype(box.dtype).kind != "f":
+            raise ValueError(
+                f"TaskSpace.from_box needs a floating-point Box (teachers draw continuous tasks), "
+                f"got dtype {box.dtype}: {box!r}"
+            )
+        low = np.asarray(box.low, dtype=np.float64)
+        high = np.asarray(box.high, dtype=np.float64)
+        unbounded = np.flatnonzero(~(np.isfinite(low) & np.isfinite(high)))
+        if unbounded.size:
+            i = int(unbounded[0])
+            raise ValueError(
+                f"TaskSpace.from_box needs finite bounds; dimension {i} of the Box has "
+                f"low={float(low[i])!r}, high={float(high[i])!r}"
+            )
+        return cls(low, high, names=names)
+
+    def to_box(self, dtype: Any = np.float64) -> Any:
+        """This space as a ``gymnasium.spaces.Box`` of shape ``(d,)`` (imports Gymnasium).
+
+        Parameters
+        ----------
+        dtype:
+            A floating-point dtype for the Box. The default float64 keeps the bounds exact; with
+            float32 they are rounded to the nearest float32, so a float64 task on a bound may fall
+            just outside the Box (build the space with :meth:`from_box` of that Box instead).
+
+        Raises ``ValueError`` for a non-floating dtype or bounds that overflow it, ``ImportError``
+        when Gymnasium is not installed.
+        """
+        try:
+            np_dtype = np.dtype(dtype)
+        except TypeError as exc:
+            raise ValueError(f"to_box needs a floating-point dtype, got {dtype!r}") from exc
+        if np_dtype.kind != "f":
+            raise ValueError(f"to_box needs a floating-point dtype, got {np_dtype}")
+        with np.errstate(over="ignore"):
+            low, high = self.low.astype(np_dtype), self.high.astype(np_dtype)
+        if not (np.isfinite(low).all() and np.isfinite(high).all() and (low < high).all()):
+            raise ValueError(
+                f"the bounds low={self.low.tolist()}, high={self.high.tolist()} do not fit "
+                f"dtype {np_dtype} (they overflow or collapse)"
+            )
+        box_cls = _gymnasium_box_class(required=True)
+        return box_cls(low=low, high=high, dtype=np_dtype)
 
     # ------------------------------------------------------------------ validation
     def check(self, task: ArrayLike, *, what: str = "task") -> np.ndarray:
@@ -207,3 +278,16 @@ class TaskSpace:
     def __repr__(self) -> str:
         lo, hi, names = self.low.tolist(), self.high.tolist(), list(self.names)
         return f"TaskSpace(low={lo}, high={hi}, names={names})"
+
+
+def _gymnasium_box_class(*, required: bool) -> Any:
+    """``gymnasium.spaces.Box``, imported now; ``None`` without Gymnasium unless ``required``."""
+    try:
+        from gymnasium.spaces import Box
+    except ImportError as exc:
+        if not required:
+            return None
+        raise ImportError(
+            "TaskSpace.to_box needs gymnasium: pip install 'spalp-rl[rl]' (or gymnasium>=1.0)"
+        ) from exc
+    return Box

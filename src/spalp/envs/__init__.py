@@ -4,6 +4,8 @@
   (pure numpy, no Gymnasium needed).
 - ``spalp/StumpTracks-v0``: BipedalWalker with a parametric terrain of stumps (``rl`` extra).
 - ``spalp/BallCatching-v0``: a MuJoCo arm catching thrown balls (``mujoco`` extra).
+- :class:`TaskParams`: makes any Gymnasium env task-settable by mapping a task space's named
+  dimensions onto the env's attributes or setter functions (imports Gymnasium when first used).
 
 Importing this package registers the two Gymnasium ids when Gymnasium is installed, without
 importing Gymnasium itself: if it is not imported yet, the ids are registered the moment it is
@@ -18,7 +20,7 @@ import importlib.util
 import sys
 from typing import Any
 
-__all__ = ["HypercubeEnv", "register_envs"]
+__all__ = ["HypercubeEnv", "TaskParams", "register_envs"]
 
 _GYM_IDS = {
     "spalp/StumpTracks-v0": "spalp.envs.stump_tracks:StumpTracksEnv",
@@ -85,6 +87,10 @@ def __getattr__(name: str) -> Any:
         from spalp.envs.hypercube import HypercubeEnv
 
         return HypercubeEnv
+    if name == "TaskParams":
+        from spalp.envs.task_params import TaskParams
+
+        return TaskParams
     raise AttributeError(f"module 'spalp.envs' has no attribute {name!r}")
 
 
