@@ -27,3 +27,13 @@ def _pin_ray_environment() -> None:
 
 
 _pin_ray_environment()
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logs_stay_in_the_test_folder(tmp_path_factory):
+    """SB3 gives a model without a logger a folder of its own, by default in the system's temp
+    directory; point it into this session's tmp folder instead (tests touch nothing outside)."""
+    os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3-logs"))
