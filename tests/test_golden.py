@@ -25,6 +25,9 @@ _spec.loader.exec_module(record)
 
 
 def _close(actual, expected, what):
+    if isinstance(expected, dict) and "curve" in expected and "fits" not in expected:
+        assert len(actual.pop("fits", [])) == 0, what  # a teacher that never fits: empty log
+        actual.pop("mixtures", None)
     if what.endswith(".mixtures") or re.search(r"\.fits\[\d+\]$", what):
         actual = {k: v for k, v in actual.items() if k in expected}  # newer files hold more
     if what.endswith("_X"):  # (shape, column sums): main stored the window as float32

@@ -153,11 +153,11 @@ def test_plot_alpha_refuses_runs_without_spalp_fits(
     sweep: Path, alp_run: Path, tmp_path: Path
 ) -> None:
     random_run = sweep / "runs" / "d2-linear-notl" / "random" / "seed0"
-    with pytest.raises(ValueError, match=r"no fits\.csv"):
+    with pytest.raises(ValueError, match=r"no fit in fits\.csv \(the random teacher"):
         plots.plot_alpha(random_run, tmp_path / "a.png")
     with pytest.raises(ValueError, match="SPALP"):
         plots.plot_alpha(alp_run, tmp_path / "a.png")
-    with pytest.raises(ValueError, match="no fit yet"):
+    with pytest.raises(ValueError, match="still in its bootstrap"):
         plots.plot_alpha(_with_fits(tmp_path / "empty", []), tmp_path / "a.png")
 
 
@@ -238,7 +238,7 @@ def test_plot_mixtures_d1_toy(tmp_path: Path) -> None:
 
 
 def test_plot_mixtures_refuses_random(sweep: Path, tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match=r"no mixtures\.npz"):
+    with pytest.raises(ValueError, match=r"no fit in mixtures\.npz \(the random teacher"):
         plots.plot_mixtures(
             sweep / "runs" / "d2-linear-notl" / "random" / "seed0", tmp_path / "m.png"
         )

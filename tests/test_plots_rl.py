@@ -194,8 +194,8 @@ def test_bootstrap_only_run_skips_cleanly(tmp_path: Path) -> None:
     msgs: list[str] = []
     written = plots.plot_dir(run, tmp_path / "fig", on_skip=msgs.append, test_tasks=TEST_TASKS)
     assert {p.name for p in written} == {"eval_curve.png", "test_tasks.png"}
-    assert any(m.startswith("mixtures.png skipped") and "no fit yet" in m for m in msgs), msgs
-    assert any(m.startswith("alpha.png skipped") and "no fit yet" in m for m in msgs), msgs
+    for name in ("mixtures.png", "alpha.png"):
+        assert any(m.startswith(f"{name} skipped") and "in its bootstrap" in m for m in msgs), msgs
 
 
 def test_runs_without_evaluation_rows_are_reported(tmp_path: Path) -> None:

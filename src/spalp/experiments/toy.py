@@ -34,13 +34,11 @@ def run_toy(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str
     """Run ``spec.episodes`` episodes; write curve, fit log, mixtures and the teacher state."""
     env = HypercubeEnv(**{"seed": spec.seed, **spec.env})
     teacher = make_toy_teacher(spec, env)
-    fit_log = FitLog(run_dir, teacher.task_space) if hasattr(teacher, "fits_") else None
-    if fit_log is not None:
-        teacher.add_fit_listener(fit_log)
+    fit_log = FitLog(run_dir, teacher.task_space)  # empty for a teacher that never fits
+    teacher.add_fit_listener(fit_log)
     curve = _play(spec, env, teacher, progress)
     write_csv(run_dir / CURVE, ["episode", "mastered"], curve)
-    if fit_log is not None:
-        fit_log.flush()
+    fit_log.flush()
     teacher.save(run_dir / TEACHER_STATE)
     return _metrics(env, fit_log)
 
@@ -63,8 +61,8 @@ def _play(spec: RunSpec, env: HypercubeEnv, teacher: Teacher, progress: bool) ->
     return curve
 
 
-def _metrics(env: HypercubeEnv, fit_log: FitLog | None) -> dict[str, Any]:
-    rows = fit_log.rows if fit_log is not None else []
+def _metrics(env: HypercubeEnv, fit_log: FitLog) -> dict[str, Any]:
+    rows = fit_log.rows
     out: dict[str, Any] = {"final_mastered": float(env.score()), "n_fits": len(rows)}
     if rows:
         out["mean_k"] = float(np.mean([f["k"] for f in rows]))

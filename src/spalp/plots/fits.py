@@ -37,7 +37,7 @@ def read_spalp_fits(record: RunRecord) -> dict[str, np.ndarray]:
             f"{record.title}: {FITS} has no {', '.join(missing)} column: alpha plots need SPALP"
         )
     if fits["episode"].size == 0:
-        raise ValueError(f"{record.title}: no fit yet in {FITS} (the teacher's bootstrap)")
+        raise ValueError(f"{record.title}: no fit in {FITS} ({_why_no_fit(record)})")
     return fits
 
 
@@ -185,3 +185,10 @@ def _alpha_panel(ax: Any, ep: np.ndarray, alpha: np.ndarray, on: np.ndarray, end
     ax.set_ylabel("alpha (log scale; unitless)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize="small", loc="best")
+
+
+def _why_no_fit(record: RunRecord) -> str:
+    """Why a run's fit log is empty: a teacher that never fits, or one still in its bootstrap."""
+    if record.teacher_name == "random":
+        return "the random teacher fits no mixture"
+    return "the teacher is still in its bootstrap"

@@ -17,6 +17,7 @@ import numpy as np
 
 from spalp.plots._mpl import PathLike, pyplot, save
 from spalp.plots._runs import RunLike, as_record
+from spalp.plots.fits import _why_no_fit
 from spalp.records import MIXTURES, Mixtures, MixtureSnapshot, RunRecord
 from spalp.tasks import TaskSpace
 
@@ -102,7 +103,7 @@ def _read(record: RunRecord) -> Mixtures:
     if mixtures is None:
         raise ValueError(f"{record.title}: no {MIXTURES} (the {record.teacher} teacher fits none)")
     if not mixtures.snapshots:
-        raise ValueError(f"{record.title}: no fit yet in {MIXTURES} (the teacher's bootstrap)")
+        raise ValueError(f"{record.title}: no fit in {MIXTURES} ({_why_no_fit(record)})")
     return mixtures
 
 

@@ -87,7 +87,7 @@ class TeacherLoggerCallback(BaseCallback):
                 self.logger.record(f"{self.prefix}{name}", float(value))
         if self.curriculum is not None:
             self.logger.record("curriculum/episodes", self.curriculum.n_reported_)
-            last = getattr(self.curriculum, "last_task_", None)
+            last = self.curriculum.last_task_
             if last is not None:
                 for name, value in zip(self.teacher.task_space.names, last, strict=True):
                     self.logger.record(f"curriculum/last_task/{name}", float(value))
@@ -178,7 +178,7 @@ class CurriculumCheckpointCallback(BaseCallback):
             "teacher": teacher_name,
             "replay_buffer": buffer_name,
             "vecnormalize": normalize_name,
-            "teacher_episodes": int(getattr(self.teacher, "n_episodes_", 0)),
+            "teacher_episodes": int(self.teacher.n_episodes_),
             "curriculum": self.curriculum.state_dict() if self.curriculum is not None else None,
             **self.extra,
         }
@@ -316,7 +316,7 @@ class TrainingProgressCallback(BaseCallback):
     def _on_rollout_end(self) -> None:
         post: dict[str, Any] = {}
         if self.teacher is not None:
-            post["episodes"] = int(getattr(self.teacher, "n_episodes_", 0))
+            post["episodes"] = int(self.teacher.n_episodes_)
         if self.evaluation is not None and self.evaluation.last_result is not None:
             post["eval"] = self.evaluation.last_result.headline()
         if post:

@@ -67,20 +67,30 @@ def warn_futile_settings(
             NoGradientStepWarning,
             stacklevel=_STACKLEVEL,
         )
-    first_fit = getattr(teacher, "first_fit_at", None)
-    if first_fit is None or max_episode_steps is None or getattr(teacher, "fits_", None):
-        return  # no fit to wait for, no episode limit to count with, or fitted already
+    first_fit, option = _first_fit(teacher)
     done = int(teacher.n_episodes_)
+    if first_fit is None or max_episode_steps is None or done >= first_fit:
+        return  # no fit to wait for, no episode limit to count with, or fitted already
     ended = episodes_lower_bound(max(0, steps - start), n_envs, max_episode_steps)
     if done + ended < first_fit:
-        warnings.warn(_no_fit_message(teacher, first_fit, done, ended, max_episode_steps, n_envs),
-                      NoTeacherFitWarning, stacklevel=_STACKLEVEL)  # fmt: skip
+        message = _no_fit_message(teacher, first_fit, option, done, ended, max_episode_steps,
+                                  n_envs)  # fmt: skip
+        warnings.warn(message, NoTeacherFitWarning, stacklevel=_STACKLEVEL)
+
+
+def _first_fit(teacher: Teacher) -> tuple[int | None, str]:
+    """Episodes before the teacher's first fit and the parameter that sets them, from its public
+    parameters (``bootstrap``, else ``fit_rate``); ``None`` for a teacher that never fits."""
+    params = teacher.get_params()
+    for option in ("bootstrap", "fit_rate"):
+        if params.get(option) is not None:
+            return int(params[option]), option
+    return None, ""
 
 
 def _no_fit_message(
-    teacher: Teacher, first_fit: int, done: int, ended: int, limit: int, n_envs: int
+    teacher: Teacher, first_fit: int, option: str, done: int, ended: int, limit: int, n_envs: int
 ) -> str:
-    option = "bootstrap" if getattr(teacher, "bootstrap", None) is not None else "fit_rate"
     more, seen = ("more ", f" (it has seen {done})") if done else ("", "")
     workers = "1 env worker" if n_envs == 1 else f"{n_envs} env workers"
     return (
