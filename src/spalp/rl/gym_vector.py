@@ -55,7 +55,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv, VectorEnv, VectorWrapper
 
-from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper
+from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env
 
 try:  # Gymnasium >= 1.1
     from gymnasium.vector import AutoresetMode
@@ -394,10 +394,5 @@ class _WorkerFactory:
         self.env, self.kwargs, self.space, self.index = env, kwargs, space, index
 
     def __call__(self) -> gym.Env:
-        if isinstance(self.env, str):
-            import spalp.envs  # noqa: F401 - registers spalp's ids inside fresh worker processes
-
-            made = gym.make(self.env, **self.kwargs)
-        else:
-            made = self.env()
+        made = build_env(self.env, self.kwargs)
         return TaskQueueWrapper(made, task_space=self.space, worker_index=self.index)

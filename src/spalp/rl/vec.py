@@ -44,7 +44,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
 
-from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper
+from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env
 
 __all__ = ["CurriculumVecEnv", "make_curriculum_vec_env"]
 
@@ -251,13 +251,7 @@ class _EnvFactory:
         self.env, self.kwargs, self.space, self.monitor = env, kwargs, space, monitor
 
     def __call__(self) -> gym.Env:
-        if isinstance(self.env, str):
-            import spalp.envs  # noqa: F401 - registers spalp's ids inside fresh worker processes
-
-            made = gym.make(self.env, **self.kwargs)
-        else:
-            made = self.env()
-        wrapped: gym.Env = TaskQueueWrapper(made, task_space=self.space)
+        wrapped: gym.Env = TaskQueueWrapper(build_env(self.env, self.kwargs), task_space=self.space)
         if self.monitor:
             from stable_baselines3.common.monitor import Monitor
 

@@ -18,7 +18,7 @@ error, not a quiet no-op.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -220,3 +220,15 @@ class TaskQueueWrapper(gym.Wrapper):
             check_task_echo(info, self.task_, where="terminal step")
             info["episode_return"] = self.episode_return_
         return obs, reward, terminated, truncated, info
+
+
+def build_env(env: str | Callable[[], gym.Env], kwargs: dict[str, Any]) -> gym.Env:
+    """The env of a worker: ``gym.make(env, **kwargs)`` for a Gymnasium id, else ``env()``.
+
+    Imports :mod:`spalp.envs` first, so that spalp's own ids exist in fresh worker processes.
+    """
+    if isinstance(env, str):
+        import spalp.envs  # noqa: F401 - registers spalp's ids inside fresh worker processes
+
+        return gym.make(env, **kwargs)
+    return env()
