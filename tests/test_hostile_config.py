@@ -423,17 +423,24 @@ def table1_runs(monkeypatch):
 
 
 def test_issue_11_table1_seeds_zero_is_an_error(table1_runs):
-    code, err, specs = table1_runs("--seeds", "0")
+    code, err, specs = table1_runs("--n-seeds", "0")
     assert code == 2 and not specs
-    assert "argument --seeds: seeds must be a positive integer <= 1000, got 0" in err
+    assert "argument --n-seeds: n_seeds must be a positive integer <= 1000, got 0" in err
+
+
+def test_table1_old_seeds_flag_is_refused_with_the_new_name(table1_runs):
+    """``--seeds`` was a count here and a list in ``spalp toy``: refused, never guessed."""
+    code, err, specs = table1_runs("--seeds", "3")
+    assert code == 2 and not specs
+    assert "--seeds is now --n-seeds N" in err
 
 
 @pytest.mark.parametrize(
     ("flags", "seeds", "episodes", "bounds"),
     [
-        (["--seeds", "1", "--episodes", "500", "--reward-bounds", "-0.3"], {0}, 500, 1),
+        (["--n-seeds", "1", "--episodes", "500", "--reward-bounds", "-0.3"], {0}, 500, 1),
         (["--quick"], {0, 1}, 10_000, 3),
-        (["--quick", "--seeds", "1", "--episodes", "300"], {0}, 300, 3),
+        (["--quick", "--n-seeds", "1", "--episodes", "300"], {0}, 300, 3),
         ([], {0, 1, 2}, 40_000, 9),
     ],
 )

@@ -94,7 +94,7 @@ def _cmd_table1(args: argparse.Namespace) -> int:
             check_value(value, TABLE1_FLAGS[key], "--" + key.replace("_", "-"))
     out = Path(args.out)
     specs = table1_specs(
-        seeds=range(values["seeds"]),
+        seeds=range(values["n_seeds"]),
         episodes=values["episodes"],
         reward_bounds=values["reward_bounds"],
     )
@@ -193,6 +193,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return _report_failures(result)
 
 
+class _RenamedFlag(argparse.Action):
+    """``reproduce table1 --seeds``: renamed ``--n-seeds`` (a count, where ``toy --seeds`` takes a
+    list); refused with the new name rather than silently read as one or the other."""
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> None:
+        parser.error(
+            "--seeds is now --n-seeds N (a number of seeds, 0 .. N-1); spalp toy --seeds takes "
+            "the seeds themselves"
+        )
+
+
 def _flag(schema: dict[str, Any], key: str, **extra: Any) -> dict[str, Any]:
     """argparse keywords of the flag of ``key``: the schema's type (same checks as the files)."""
     from spalp.experiments.config import flag_type
@@ -242,7 +253,10 @@ def _add_table1_parser(sub: argparse._SubParsersAction) -> None:
     rep = sub.add_parser("reproduce", help="reproduce a table of the paper")
     rep_sub = rep.add_subparsers(dest="what", required=True)
     t1 = rep_sub.add_parser("table1", help="the toy table: 8 configurations x teachers x r_b")
-    t1.add_argument("--seeds", **_flag(F, "seeds"), help="number of seeds: 0 .. N-1 (default 3)")
+    t1.add_argument(
+        "--n-seeds", **_flag(F, "n_seeds"), help="number of seeds: 0 .. N-1 (default 3)"
+    )
+    t1.add_argument("--seeds", nargs="*", help=argparse.SUPPRESS, action=_RenamedFlag)
     t1.add_argument("--episodes", **_flag(F, "episodes"), help="episodes per run (default 40000)")
     t1.add_argument(
         "--reward-bounds", nargs="+", **_flag(F, "reward_bounds"), help="default -0.1 ... -0.9"

@@ -83,20 +83,20 @@ TABLE1_SCHEMA: dict[str, Field] = {
     "env_options": Field(dict, nullable=True),
     "teacher_options": Field(dict, nullable=True),
 }
-#: The flags of ``spalp reproduce table1``: ``--seeds N`` is a number of seeds (0 .. N-1).
+#: The flags of ``spalp reproduce table1``: ``--n-seeds N`` is a number of seeds (0 .. N-1).
 TABLE1_FLAGS: dict[str, Field] = {
-    "seeds": Field(int, ge=1, le=1000, help="number of seeds"),
+    "n_seeds": Field(int, ge=1, le=1000, help="number of seeds"),
     "episodes": EPISODES,
     "reward_bounds": TABLE1_SCHEMA["reward_bounds"],
 }
 #: ``spalp reproduce table1`` without flags: 3 seeds, 40 000 episodes, r_b -0.1 ... -0.9.
 TABLE1_DEFAULTS: dict[str, Any] = {
-    "seeds": 3,
+    "n_seeds": 3,
     "episodes": 40_000,
     "reward_bounds": list(REWARD_BOUNDS),
 }
 #: ``--quick``: what it changes in :data:`TABLE1_DEFAULTS` (flags given still win).
-QUICK: dict[str, Any] = {"seeds": 2, "episodes": 10_000, "reward_bounds": [-0.2, -0.4, -0.6]}
+QUICK: dict[str, Any] = {"n_seeds": 2, "episodes": 10_000, "reward_bounds": [-0.2, -0.4, -0.6]}
 #: Environment options that the eight configurations (or ``unlock``) set: option -> who sets it.
 TABLE1_ENV_KEYS = {
     "dims": "the table's eight configurations",
