@@ -115,13 +115,17 @@ def _cmd_table1(args: argparse.Namespace) -> int:
 
 def _plot(path: Path) -> list[Path]:
     """The figures of ``path``, or none (saying why) without matplotlib."""
+    skipped: list[str] = []
     try:
         from spalp.plots import plot_dir
 
-        return plot_dir(path)
+        written = plot_dir(path, on_skip=skipped.append)
     except ImportError as exc:  # matplotlib is imported only when the first figure is drawn
         print(f"(no figures: {exc}; install the 'plot' extra)", file=sys.stderr)
         return []
+    for message in skipped:
+        print(f"(figure {message})", file=sys.stderr)
+    return written
 
 
 def _cmd_results(args: argparse.Namespace) -> int:
