@@ -4,10 +4,12 @@
   (pure numpy, no Gymnasium needed).
 - ``spalp/StumpTracks-v0``: BipedalWalker with a parametric terrain of stumps (``rl`` extra).
 - ``spalp/BallCatching-v0``: a MuJoCo arm catching thrown balls (``mujoco`` extra).
+- ``spalp/PointMass-v0``: Klink et al.'s contextual point mass passing a gate (numpy only;
+  :class:`PointMassEnv` and its context distributions are in :mod:`spalp.envs.point_mass`).
 - :class:`TaskParams`: makes any Gymnasium env task-settable by mapping a task space's named
   dimensions onto the env's attributes or setter functions (imports Gymnasium when first used).
 
-Importing this package registers the two Gymnasium ids when Gymnasium is installed, without
+Importing this package registers the Gymnasium ids when Gymnasium is installed, without
 importing Gymnasium itself: if it is not imported yet, the ids are registered the moment it is
 (so ``import spalp.envs`` stays light, and ``gymnasium.make("spalp/...")`` works after it in
 either order). The simulators are imported only when an environment is made.
@@ -20,13 +22,18 @@ import importlib.util
 import sys
 from typing import Any
 
-__all__ = ["HypercubeEnv", "TaskParams", "register_envs"]
+__all__ = ["HypercubeEnv", "PointMassEnv", "TaskParams", "register_envs"]
 
 _GYM_IDS = {
     "spalp/StumpTracks-v0": "spalp.envs.stump_tracks:StumpTracksEnv",
     "spalp/BallCatching-v0": "spalp.envs.ball_catching:BallCatchingEnv",
+    "spalp/PointMass-v0": "spalp.envs.point_mass:PointMassEnv",
 }
-_MAX_STEPS = {"spalp/StumpTracks-v0": 2000, "spalp/BallCatching-v0": 200}
+_MAX_STEPS = {
+    "spalp/StumpTracks-v0": 2000,
+    "spalp/BallCatching-v0": 200,
+    "spalp/PointMass-v0": 100,
+}
 
 
 def register_envs() -> None:
@@ -91,6 +98,10 @@ def __getattr__(name: str) -> Any:
         from spalp.envs.task_params import TaskParams
 
         return TaskParams
+    if name == "PointMassEnv":  # imports Gymnasium
+        from spalp.envs.point_mass import PointMassEnv
+
+        return PointMassEnv
     raise AttributeError(f"module 'spalp.envs' has no attribute {name!r}")
 
 

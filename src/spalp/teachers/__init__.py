@@ -1,4 +1,5 @@
-"""Curriculum teachers: :class:`RandomTeacher`, :class:`ALPGMM` and :class:`SPALP`.
+"""Curriculum teachers: :class:`RandomTeacher`, :class:`ALPGMM`, :class:`SPALP`, and the
+baselines :class:`RIAC` and :class:`CovarGMM`.
 
 >>> from spalp import TaskSpace
 >>> from spalp.teachers import make
@@ -11,15 +12,19 @@ import os
 
 from spalp.teachers.alp_gmm import ALPGMM
 from spalp.teachers.base import STATE_FORMAT_VERSION, Teacher, TeacherStateError
+from spalp.teachers.covar_gmm import CovarGMM
 from spalp.teachers.fits import FitListener, FitRecord
 from spalp.teachers.random import RandomTeacher
 from spalp.teachers.registry import available, get_class, make, register
+from spalp.teachers.riac import RIAC
 from spalp.teachers.spalp import SPALP, solve_alpha, squash
 
 __all__ = [
     "ALPGMM",
+    "RIAC",
     "SPALP",
     "STATE_FORMAT_VERSION",
+    "CovarGMM",
     "FitListener",
     "FitRecord",
     "RandomTeacher",

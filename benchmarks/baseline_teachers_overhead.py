@@ -1,0 +1,170 @@
+"""Overhead of the baseline teachers RIAC and Covar-GMM (ALP-GMM alongside for scale).
+
+Prints (no asserts), per teacher with its default (original) hyperparameters on a 2-D task space:
+
+- microseconds per ``sample()`` + ``update()`` (the simulated reward is not timed): the median
+  over the episodes that ran no split (RIAC) or mixture fit (Covar-GMM, ALP-GMM), and the
+  amortised cost (whole run / episodes);
+- RIAC: milliseconds per split attempt (median over the run; successful and failed ones), the
+  number of regions at the end;
+- Covar-GMM: milliseconds per fit of the 9 candidate mixtures (k = 2..10) on 250 rows of
+  ``[task (2), time, reward]``, median over the run, for both GMM backends;
+- the size of the state file saved at the end of the run.
+
+Usage::
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/baseline_teachers_overhead.py
+    .venv/bin/python benchmarks/baseline_teachers_overhead.py --episodes 5000
+"""
+
+from __future__ import annotations
+
+import os
+
+# Set before numpy is imported: threading only costs time on these tiny arrays.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import argparse
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import spalp.teachers.alp_gmm as alp_module
+import spalp.teachers.covar_gmm as covar_module
+from spalp import TaskSpace
+from spalp.teachers import RIAC, Teacher, make
+
+
+def reward_of(task: np.ndarray, episode: int, noise: float) -> float:
+    """A reward in [0, 1] that slowly grows near one corner: progress somewhere, not everywhere."""
+    progress = min(1.0, episode / 20000.0)
+    bump = float(np.exp(-10.0 * np.sum((task - 0.75) ** 2)))
+    return min(1.0, max(0.0, progress * bump + noise))
+
+
+class Stopwatch:
+    """Wraps a callable and records the seconds of each call."""
+
+    def __init__(self, func: Callable[..., Any]):
+        self.func, self.seconds = func, []
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return self.func(*args, **kwargs)
+        finally:
+            self.seconds.append(time.perf_counter() - start)
+
+
+def run(teacher: Teacher, episodes: int, watch: Stopwatch, seed: int) -> dict[str, float]:
+    """Time ``episodes`` sample/update pairs; episodes during which ``watch`` ran are left out
+    of the median."""
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(0.0, 0.02, episodes)
+    per_episode, special = np.empty(episodes), np.zeros(episodes, dtype=bool)
+    rewarding = np.empty(episodes)  # seconds spent computing rewards, taken out of the total
+    start = time.perf_counter()
+    for i in range(episodes):
+        calls = len(watch.seconds)
+        t0 = time.perf_counter()
+        task = teacher.sample()
+        t1 = time.perf_counter()
+        reward = reward_of(teacher.task_space.to_unit(task), i, noise[i])  # not timed
+        t2 = time.perf_counter()
+        teacher.update(task, reward)
+        per_episode[i] = (t1 - t0) + (time.perf_counter() - t2)
+        rewarding[i] = t2 - t1
+        special[i] = len(watch.seconds) > calls
+    total = time.perf_counter() - start - float(np.sum(rewarding))
+    with tempfile.TemporaryDirectory() as tmp:
+        size = teacher.save(Path(tmp) / "state").stat().st_size
+    return {
+        "median_us": 1e6 * float(np.median(per_episode[~special])),
+        "amortised_us": 1e6 * total / episodes,
+        "n_special": float(len(watch.seconds)),
+        "special_ms": 1e3 * float(np.median(watch.seconds)) if watch.seconds else float("nan"),
+        "state_kb": size / 1024,
+    }
+
+
+def bench_riac(episodes: int, seed: int) -> tuple[dict[str, float], RIAC]:
+    teacher = make("riac", TaskSpace.unit(2), seed=seed)
+    watch = Stopwatch(teacher._split)
+    teacher._split = watch  # type: ignore[method-assign]  # an instance attribute: timed
+    out = run(teacher, episodes, watch, seed)
+    del teacher._split
+    return out, teacher
+
+
+def bench_mixture_teacher(name: str, module: Any, episodes: int, seed: int,
+                          backend: str) -> dict[str, float]:  # fmt: skip
+    teacher = make(name, TaskSpace.unit(2), seed=seed, gmm_backend=backend)
+    original = module.fit_best_mixture
+    watch = Stopwatch(original)
+    module.fit_best_mixture = watch
+    try:
+        return run(teacher, episodes, watch, seed)
+    finally:
+        module.fit_best_mixture = original
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--episodes", type=int, default=20000)
+    parser.add_argument(
+        "--sklearn-episodes",
+        type=int,
+        default=2500,
+        help="episodes of the scikit-learn backend runs (its fits are slow)",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
+        f"{os.cpu_count()} CPUs; {args.episodes} episodes, 2-D task space, default options\n"
+    )
+    riac, teacher = bench_riac(args.episodes, args.seed)
+    rows = [("riac", "-", riac, "split")]
+    for backend, n in (("numpy", args.episodes), ("sklearn", args.sklearn_episodes)):
+        rows.append(
+            (
+                "covar-gmm",
+                backend,
+                bench_mixture_teacher("covar-gmm", covar_module, n, args.seed, backend),
+                "fit",
+            )
+        )
+        rows.append(
+            (
+                "alp-gmm",
+                backend,
+                bench_mixture_teacher("alp-gmm", alp_module, n, args.seed, backend),
+                "fit",
+            )
+        )
+    print(
+        "| teacher | GMM backend | us/episode (median, no split/fit) | us/episode (amortised) "
+        "| splits or fits | ms per split/fit (median) | state file (KiB) |"
+    )
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for name, backend, r, what in rows:
+        print(
+            f"| {name} | {backend} | {r['median_us']:.1f} | {r['amortised_us']:.1f} | "
+            f"{r['n_special']:.0f} {what}s | {r['special_ms']:.2f} | {r['state_kb']:.0f} |"
+        )
+    metrics = teacher.metrics()
+    print(
+        f"\nriac after {args.episodes} episodes: {metrics['n_regions']:.0f} regions "
+        f"({metrics['n_leaves']:.0f} leaves), {metrics['n_failed_splits']:.0f} failed splits"
+    )
+
+
+if __name__ == "__main__":
+    main()
