@@ -345,7 +345,7 @@ def _toy_cli(tmp_path: Path, text: str, *flags: str) -> tuple[int, str]:
         ("cubes = false", "cubes must be a positive integer"),
         ("seeds = [true]", "seeds must be"),
         ("jobs = true", "jobs must be"),
-        ("teacher = []", "teacher must be a teacher name (random, alp-gmm, spalp), or a non-empty"),
+        ("teacher = []", "teacher must be a teacher name (spalp.teachers.available()), or a"),
         ("reward_bound = []", "reward_bound must be a number in (-1, 0), or a non-empty list"),
         ("episodes = 1e12", "episodes must be a positive integer <= 100000000, got 1000000000000."),
         ("[env_options]\ndims = 3", "[env_options] dims conflicts with the key 'dims'"),

@@ -221,7 +221,8 @@ def _add_toy_parser(sub: argparse._SubParsersAction) -> None:
     toy = sub.add_parser("toy", help="teachers on the toy hypercube")
     toy.add_argument("--config", help="TOML/YAML/JSON file with the same keys; flags override it")
     toy.add_argument(
-        "--teacher", nargs="+", **_flag(S, "teacher"), help="random, alp-gmm and/or spalp"
+        "--teacher", nargs="+", **_flag(S, "teacher"),
+        help="teacher name(s): random, alp-gmm, spalp, riac, covar-gmm (any registered)",
     )
     toy.add_argument(
         "--reward-bound", nargs="+", **_flag(S, "reward_bound"), help="SPALP r_b value(s)"

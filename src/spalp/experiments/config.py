@@ -87,7 +87,8 @@ def _teacher_name(name: str) -> str:
 
 # ---------------------------------------------------------------------- shared fields
 TEACHER = Field(
-    str, canonical=_teacher_name, what="a teacher name (random, alp-gmm, spalp)", help="teacher"
+    str, canonical=_teacher_name, what="a teacher name (spalp.teachers.available())",
+    help="teacher",
 )
 
 #: :class:`~spalp.envs.HypercubeEnv` keywords (``seed`` excepted: each run's seed sets it).
