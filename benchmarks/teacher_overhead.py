@@ -5,8 +5,13 @@ Prints (no asserts), per teacher (random, alp-gmm, spalp):
 - microseconds per ``sample()`` + ``update()`` on a 2-D task space: the median over the episodes
   whose update ran no mixture fit, and the amortised cost (the whole run minus the time spent in
   the mixture fits themselves, per episode), which also counts the nearest-neighbour lookups the
-  history defers to the fit episodes; the amortised cost of a 100 000-episode ALP-GMM run;
+  history defers to the fit episodes; the amortised cost of a 100 000-episode ALP-GMM run, with
+  the global memory and with ``memory="grid"``;
+- the same per-episode figures for ALP-GMM and SPALP with ``memory="grid"`` (one FIFO per cell,
+  neighbours looked up in the task's own cell; ``--grid-cells`` per dimension, unbounded and with
+  a per-cell ``region_history``) next to the global memory, in one run;
 - microseconds per episode of one deferred neighbour lookup of 250 episodes on large histories;
+  and of 40 successive ones (amortised: tree rebuilds included), global and ``memory="grid"``;
 - milliseconds per fit of the 9 candidate mixtures (k = 2..10) on 250 rows in d = 2 and 3 task
   dimensions (so 3 and 4 columns with the ALP), median over repeats, for both GMM backends (both
   run with BLAS/OpenMP threads limited to 1 by ``fit_best_mixture``);
@@ -49,12 +54,13 @@ from spalp.teachers._gmm import fit_best_mixture
 TEACHERS = ("random", "alp-gmm", "spalp")
 
 
-def build(name: str, dim: int, seed: int, backend: str = "numpy") -> Teacher:
-    """A teacher with the default (paper / original) hyperparameters on ``[0, 1]^dim``."""
+def build(name: str, dim: int, seed: int, backend: str = "numpy", **extra: object) -> Teacher:
+    """A teacher with the default (paper / original) hyperparameters on ``[0, 1]^dim``, plus the
+    options ``extra``."""
     space = TaskSpace.unit(dim)
     if name == "random":
         return make(name, space, seed=seed)
-    options: dict[str, object] = {"seed": seed, "gmm_backend": backend}
+    options: dict[str, object] = {"seed": seed, "gmm_backend": backend, **extra}
     if name == "spalp":
         options["reward_range"] = (0.0, 1.0)
     return make(name, space, **options)
@@ -67,7 +73,7 @@ def reward_of(task: np.ndarray, episode: int, noise: float) -> float:
     return min(1.0, max(0.0, progress * bump + noise))
 
 
-def time_episodes(name: str, n: int, dim: int, seed: int) -> dict[str, float]:
+def time_episodes(name: str, n: int, dim: int, seed: int, **options: object) -> dict[str, float]:
     """Timings of ``n`` sample/update episodes of one teacher.
 
     Returns ``median_us`` (median episode whose update ran no fit), ``amortised_us`` (all the
@@ -77,7 +83,7 @@ def time_episodes(name: str, n: int, dim: int, seed: int) -> dict[str, float]:
     """
     import spalp.teachers.alp_gmm as alp_module
 
-    teacher = build(name, dim, seed)
+    teacher = build(name, dim, seed, **options)
     noise = np.random.default_rng(seed + 1).normal(0.0, 0.02, n)
     durations = np.empty(n)
     fit_mask = np.zeros(n, dtype=bool)
@@ -137,6 +143,41 @@ def time_lookups(sizes: tuple[int, ...], dim: int, seed: int, batch: int = 250) 
             times.append(time.perf_counter_ns() - t0)
             history.n = history._resolved = n  # drop the batch again
         out.append(float(np.median(times)) / batch / 1e3)
+    return out
+
+
+def time_lookups_amortised(
+    sizes: tuple[int, ...],
+    dim: int,
+    seed: int,
+    batch: int = 250,
+    batches: int = 40,
+    grid_cells: int | None = None,
+) -> list[float]:
+    """Microseconds per episode of the deferred lookups of ``batches`` successive batches of
+    ``batch`` new episodes on top of a history of ``n`` resolved ones: their total time over
+    their episodes, so the tree rebuilds they trigger are amortised as in a run. With
+    ``grid_cells``, of the per-cell memory (``memory="grid"``)."""
+    from spalp.teachers._history import EpisodeHistory
+    from spalp.teachers._memory import RegionHistory
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for n in sizes:
+        if grid_cells is None:
+            history = EpisodeHistory(dim)
+        else:
+            history = RegionHistory(dim, low=np.zeros(dim), high=np.ones(dim), cells=grid_cells)
+        history.extend(rng.random((n, dim)), np.zeros(n))
+        history.resolve()
+        total = 0
+        for _ in range(batches):
+            for task in rng.random((batch, dim)):
+                history.add(task, 0.0)
+            t0 = time.perf_counter_ns()
+            history.resolve()
+            total += time.perf_counter_ns() - t0
+        out.append(total / (batches * batch) / 1e3)
     return out
 
 
@@ -219,6 +260,10 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--fit-repeats", type=int, default=15, help="fits timed per case")
     parser.add_argument("--dim", type=int, default=2, help="task dimensions of the episode runs")
+    parser.add_argument("--grid-cells", type=int, default=4, help="cells per dimension, grid runs")
+    parser.add_argument(
+        "--grid-episodes", type=int, default=None, help="grid-memory runs (default --episodes)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
 
@@ -243,16 +288,27 @@ def main(argv: list[str] | None = None) -> None:
         "  fit_best_mixture, per episode (neighbour lookups are deferred to the fit episodes)"
     )
     if args.long_episodes > 0:
-        t = time_episodes("alp-gmm", args.long_episodes, args.dim, args.seed)
-        print(
-            f"alp-gmm over {args.long_episodes} episodes: amortised {t['amortised_us']:.1f} us, "
-            f"median {t['median_us']:.1f} us"
-        )
+        for label, options in memory_cases(args.grid_cells)[:2]:
+            t = time_episodes("alp-gmm", args.long_episodes, args.dim, args.seed, **options)
+            print(
+                f"alp-gmm ({label}) over {args.long_episodes} episodes: amortised "
+                f"{t['amortised_us']:.1f} us, median {t['median_us']:.1f} us"
+            )
+
+    print_memory_cases(args)
 
     sizes = (1024, 8192, 32768, 131072)  # multiples of the block: the batch adds no tree
     print("\nDeferred neighbour lookup of 250 new episodes on a history of n, us per episode:")
     lookups = time_lookups(sizes, args.dim, 0)
     print("  " + "  ".join(f"n={n}: {us:.2f}" for n, us in zip(sizes, lookups, strict=True)))
+    print(
+        "Deferred lookups of 40 successive batches of 250 on a history of n, us per episode "
+        "(amortised, tree rebuilds included), by memory:"
+    )
+    for label, cells in (("global", None), (f"grid {args.grid_cells}^d", args.grid_cells)):
+        lookups = time_lookups_amortised(sizes, args.dim, 0, grid_cells=cells)
+        values = "  ".join(f"n={n}: {us:.2f}" for n, us in zip(sizes, lookups, strict=True))
+        print(f"  {label:<10}{values}")
 
     if args.repeated_episodes > 0:
         print(
@@ -280,6 +336,30 @@ def main(argv: list[str] | None = None) -> None:
     for name in TEACHERS:
         peak, end, size, wall = memory_run(name, args.memory_episodes, args.dim, args.seed)
         print(f"{name:<10}{peak:10.2f}{end:9.2f}{size:11.2f}{wall:8.1f}")
+
+
+def memory_cases(cells: int) -> list[tuple[str, dict[str, object]]]:
+    """(label, options) of the memory comparison: global, grid, grid with a per-cell FIFO."""
+    grid: dict[str, object] = {"memory": "grid", "grid_cells": cells}
+    return [
+        ("global", {}),
+        (f"grid {cells}^d", grid),
+        (f"grid {cells}^d, region 64", {**grid, "region_history": 64}),
+    ]
+
+
+def print_memory_cases(args: argparse.Namespace) -> None:
+    """Per-episode cost of ``memory="grid"`` next to the global memory, ALP-GMM and SPALP."""
+    n = args.episodes if args.grid_episodes is None else args.grid_episodes
+    print(
+        f"\nPer episode by memory, d = {args.dim}, {n} episodes (median / amortised as above; "
+        "grid lookups stay exact, in the task's own cell)"
+    )
+    print(f"{'teacher':<10}{'memory':<24}{'median us':>11}{'amortised us':>14}")
+    for name in ("alp-gmm", "spalp"):
+        for label, options in memory_cases(args.grid_cells):
+            t = time_episodes(name, n, args.dim, args.seed, **options)
+            print(f"{name:<10}{label:<24}{t['median_us']:11.1f}{t['amortised_us']:14.1f}")
 
 
 if __name__ == "__main__":

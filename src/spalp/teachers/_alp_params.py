@@ -11,9 +11,15 @@ from typing import Any
 
 import numpy as np
 
+from spalp.schema import check_int
 from spalp.tasks import TaskSpace
 
 __all__ = [
+    "ALP_SCALES",
+    "GRID_CELLS_DEFAULT",
+    "LADDER_FLOOR_DEFAULT",
+    "MAX_GRID_CELLS",
+    "MEMORIES",
     "OUT_OF_RANGE",
     "RAW_TASK_LIMIT",
     "SmallFitWindowWarning",
@@ -21,6 +27,8 @@ __all__ = [
     "check_em_tolerances",
     "check_fraction",
     "check_k_range",
+    "check_ladder",
+    "check_memory",
     "check_numpy_backend",
     "check_raw_task_bounds",
     "check_reward_range",
@@ -29,6 +37,15 @@ __all__ = [
 
 #: What to do with a reward outside ``reward_range``.
 OUT_OF_RANGE = ("clip", "error")
+#: How the ALP column of a fit is scaled before the EM (``"none"``: as computed).
+ALP_SCALES = ("none", "max", "std")
+#: Where the nearest earlier neighbour is looked for: the whole history or the task's grid cell.
+MEMORIES = ("global", "grid")
+#: Cells per task dimension of ``memory="grid"`` unless told otherwise, and the most allowed.
+GRID_CELLS_DEFAULT = 4
+MAX_GRID_CELLS = 1024
+#: SPALP's lowest ladder bound unless told otherwise: the lowest r_b of the paper's grid.
+LADDER_FLOOR_DEFAULT = -0.9
 #: Largest task bound with ``normalize_tasks=False`` (squared distances must stay finite).
 RAW_TASK_LIMIT = 1e100
 
@@ -118,3 +135,64 @@ def check_reward_range(reward_range: Any) -> tuple[float, float] | None:
             f"got {reward_range!r}"
         )
     return lo, hi
+
+
+def check_memory(memory: Any, grid_cells: Any, region_history: Any) -> tuple[int, int | None]:
+    """``(grid_cells, region_history)`` checked against ``memory`` (see :data:`MEMORIES`).
+
+    Both only apply to ``memory="grid"``: a ``region_history`` or a non-default ``grid_cells``
+    with the global memory is refused rather than silently ignored.
+    """
+    check_choices(memory=(memory, MEMORIES))
+    cells = check_int("grid_cells", grid_cells, le=MAX_GRID_CELLS)
+    capacity = None if region_history is None else check_int("region_history", region_history)
+    if memory == "global" and (capacity is not None or cells != GRID_CELLS_DEFAULT):
+        raise ValueError(
+            f"grid_cells={grid_cells!r} and region_history={region_history!r} apply to "
+            "memory='grid' only (memory='global' has one history; cap it with max_history)"
+        )
+    return cells, capacity
+
+
+def _optional_real(name: str, value: Any, low: float, high: float) -> float | None:
+    """``value`` as a float in the open interval ``(low, high)``, or ``None``."""
+    if value is None:
+        return None
+    if isinstance(value, bool | str | bytes):
+        raise ValueError(f"{name} must be a number in ({low:g}, {high:g}), got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number in ({low:g}, {high:g}), got {value!r}") from exc
+    if not low < number < high:
+        raise ValueError(f"{name} must be in ({low:g}, {high:g}) (open interval), got {value!r}")
+    return number
+
+
+def check_ladder(
+    reward_bound: float, step: Any, factor: Any, floor: Any
+) -> tuple[float | None, float | None, float]:
+    """SPALP's ladder ``(ladder_step, ladder_factor, ladder_floor)``: at most one of a step in
+    (0, 1) and a factor in (0, 1), and a floor in (-1, 0) below ``reward_bound`` when either is
+    given (a non-default floor without a ladder is refused)."""
+    step = _optional_real("ladder_step", step, 0.0, 1.0)
+    factor = _optional_real("ladder_factor", factor, 0.0, 1.0)
+    low = _optional_real("ladder_floor", floor, -1.0, 0.0)
+    if low is None:
+        raise ValueError(f"ladder_floor must be a number in (-1, 0), got {floor!r}")
+    if step is not None and factor is not None:
+        raise ValueError(
+            f"ladder_step={step!r} and ladder_factor={factor!r} are two ladders; give one of them"
+        )
+    if step is None and factor is None:
+        if low != LADDER_FLOOR_DEFAULT:
+            raise ValueError(
+                f"ladder_floor={floor!r} applies to a ladder only; give ladder_step or "
+                "ladder_factor too"
+            )
+    elif not low < reward_bound:
+        raise ValueError(
+            f"ladder_floor must be below reward_bound={reward_bound!r} (the ladder's first rung), "
+            f"got {floor!r}"
+        )
+    return step, factor, low

@@ -159,6 +159,7 @@ class EpisodeHistory:
         max_history: int | None = None,
         ties: str = "latest",
         block: int = 512,
+        capacity: int = 1024,
     ):
         if block < 2:
             raise ValueError(f"block must be at least 2, got {block!r}")
@@ -170,9 +171,10 @@ class EpisodeHistory:
         self.block = block
         self.n = 0
         self._resolved = 0  # nn_rewards are known for episodes [0, _resolved)
-        self._tasks = np.empty((1024, dim))
-        self._rewards = np.empty(1024)
-        self._nn_rewards = np.empty(1024)
+        capacity = max(1, int(capacity))  # initial rows; doubled whenever full
+        self._tasks = np.empty((capacity, dim))
+        self._rewards = np.empty(capacity)
+        self._nn_rewards = np.empty(capacity)
         # Trees over consecutive index ranges covering [0, hi of the last).
         self._forest: list[_DistinctTree] = []
 
@@ -216,6 +218,15 @@ class EpisodeHistory:
         self._tasks[self.n] = task
         self._rewards[self.n] = reward
         self.n += 1
+
+    def extend(self, tasks: np.ndarray, rewards: np.ndarray) -> None:
+        """Append episodes: ``tasks`` ``(m, dim)`` in working coordinates, ``rewards`` ``(m,)``."""
+        m = len(tasks)
+        while self.n + m > self._tasks.shape[0]:
+            self._grow()
+        self._tasks[self.n : self.n + m] = tasks
+        self._rewards[self.n : self.n + m] = rewards
+        self.n += m
 
     def truncate(self, n: int) -> None:
         """Forget the episodes from ``n`` on (the last ones added); used to undo a failed update."""

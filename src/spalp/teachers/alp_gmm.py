@@ -7,6 +7,8 @@ information criterion is kept. Tasks are then uniform with probability ``random_
 drawn from one Gaussian chosen in proportion to its mean ALP.
 
 Read top to bottom: :meth:`ALPGMM._sample_unit`, :meth:`ALPGMM._update`, :meth:`ALPGMM._fit`.
+The state hooks (what a state file holds, and its checks) are in :mod:`._alp_state`; the
+per-region memory of ``memory="grid"`` in :mod:`._memory`.
 """
 
 from __future__ import annotations
@@ -14,13 +16,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from spalp.schema import check_int
 from spalp.tasks import TaskSpace
 from spalp.teachers._alp_params import (
+    ALP_SCALES,
+    GRID_CELLS_DEFAULT,
     OUT_OF_RANGE,
     RAW_TASK_LIMIT,
     SmallFitWindowWarning,
@@ -28,28 +32,30 @@ from spalp.teachers._alp_params import (
     check_em_tolerances,
     check_fraction,
     check_k_range,
+    check_memory,
     check_numpy_backend,
     check_raw_task_bounds,
     check_reward_range,
     warn_small_window,
 )
-from spalp.teachers._checks import get_bool, get_float_array, get_int, get_real, mixture_problem
+from spalp.teachers._alp_state import GMM_KEYS, ALPState
 from spalp.teachers._gmm import BACKENDS, COVARIANCE_TYPES, CRITERIA, Mixture, fit_best_mixture
-from spalp.teachers._history import MIN_NEIGHBOURS, TIE_RULES, EpisodeHistory
+from spalp.teachers._history import TIE_RULES, EpisodeHistory
+from spalp.teachers._memory import RegionHistory
 from spalp.teachers.base import Teacher
 from spalp.teachers.fits import FitRecord
 from spalp.teachers.registry import register
 
-__all__ = ["ALPGMM", "RAW_TASK_LIMIT", "SmallFitWindowWarning"]
+__all__ = ["ALPGMM", "RAW_TASK_LIMIT", "SmallFitWindowWarning", "scale_alps"]
 
 #: The ALP column of a fit is scaled by a power of two when its largest value exceeds
 #: ``2**ALP_FIT_EXPONENT`` (only ever without a ``reward_range``), so that the EM stays finite.
 ALP_FIT_EXPONENT = 64
-_GMM_KEYS = ("gmm_weights", "gmm_means", "gmm_covariances", "gmm_scores")
+_GMM_KEYS = GMM_KEYS
 
 
 @register("alp-gmm", "alpgmm", "alp_gmm")
-class ALPGMM(Teacher):
+class ALPGMM(ALPState, Teacher):
     """ALP-GMM teacher.
 
     Parameters (defaults are the original implementation's; see ``docs/teachers.md``)
@@ -74,6 +80,15 @@ class ALPGMM(Teacher):
         ``None`` uses rewards as given (the toy env already returns [0, 1]).
     out_of_range: with a ``reward_range``, ``"clip"`` (one warning) or ``"error"`` for rewards
         outside it.
+    alp_scale: the ALP column of each fit as computed (``"none"``, default), divided by its
+        maximum (``"max"``) or by its standard deviation (``"std"``) before the EM, so that
+        tiny ALPs (SPALP's squashed ones) are not lost below ``reg_covar``.
+    memory: where an episode's nearest earlier neighbour is looked for: the whole history
+        (``"global"``, default) or only the episodes of its own cell of a grid over the task
+        space (``"grid"``, the paper's per-region buffers).
+    grid_cells: cells per task dimension of ``memory="grid"`` (4; ``grid_cells ** d`` cells).
+    region_history: with ``memory="grid"``, keep only the last ``region_history`` episodes of
+        each cell for lookups (``None``: unbounded); ``max_history`` still caps the whole memory.
     seed: seed of every random draw.
 
     Hostile inputs: any finite reward is accepted. ALPs too large for a float (rewards near
@@ -103,7 +118,15 @@ class ALPGMM(Teacher):
         "normalize_tasks",
         "reward_range",
         "out_of_range",
+        "alp_scale",
+        "memory",
+        "grid_cells",
+        "region_history",
     )
+    _late_params: ClassVar[dict[str, Any]] = {
+        "alp_scale": "none", "memory": "global", "grid_cells": GRID_CELLS_DEFAULT,
+        "region_history": None,
+    }  # fmt: skip
 
     def __init__(
         self,
@@ -125,6 +148,10 @@ class ALPGMM(Teacher):
         normalize_tasks: bool = True,
         reward_range: tuple[float, float] | None = None,
         out_of_range: str = "clip",
+        alp_scale: str = "none",
+        memory: str = "global",
+        grid_cells: int = GRID_CELLS_DEFAULT,
+        region_history: int | None = None,
         seed: int | None = None,
     ):
         super().__init__(task_space, seed=seed)
@@ -136,7 +163,7 @@ class ALPGMM(Teacher):
         check_choices(
             criterion=(criterion, CRITERIA), covariance_type=(covariance_type, COVARIANCE_TYPES),
             gmm_backend=(gmm_backend, BACKENDS), out_of_range=(out_of_range, OUT_OF_RANGE),
-            nn_ties=(nn_ties, TIE_RULES),
+            nn_ties=(nn_ties, TIE_RULES), alp_scale=(alp_scale, ALP_SCALES),
         )  # fmt: skip
         check_numpy_backend(gmm_backend, covariance_type, n_init)
         self.criterion = criterion
@@ -144,6 +171,9 @@ class ALPGMM(Teacher):
         self.gmm_backend = gmm_backend
         self.out_of_range = out_of_range
         self.nn_ties = nn_ties
+        self.alp_scale = alp_scale
+        self.memory = memory
+        self.grid_cells, self.region_history = check_memory(memory, grid_cells, region_history)
         self.n_init = check_int("n_init", n_init)
         self.max_iter = check_int("max_iter", max_iter)
         self.tol, self.reg_covar = check_em_tolerances(tol, reg_covar)
@@ -158,7 +188,6 @@ class ALPGMM(Teacher):
     # ------------------------------------------------------------------ state
     def _reset_state(self) -> None:
         d = self.task_space.dim
-        self.history_ = EpisodeHistory(d, max_history=self.max_history, ties=self.nn_ties)
         self.gmm_: Mixture | None = None
         self.fits_: list[dict[str, float]] = []
         self.n_random_samples_ = 0
@@ -169,6 +198,17 @@ class ALPGMM(Teacher):
         else:
             self._work_low, self._work_high = self.task_space.low, self.task_space.high
         self._sampler: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.history_ = self._new_history()
+
+    def _new_history(self) -> EpisodeHistory:
+        """An empty history: one memory, or one per grid cell (``memory="grid"``)."""
+        d = self.task_space.dim
+        if self.memory == "global":
+            return EpisodeHistory(d, max_history=self.max_history, ties=self.nn_ties)
+        return RegionHistory(
+            d, low=self._work_low, high=self._work_high, cells=self.grid_cells,
+            region_history=self.region_history, max_history=self.max_history, ties=self.nn_ties,
+        )  # fmt: skip
 
     @property
     def first_fit_at(self) -> int:
@@ -313,8 +353,16 @@ class ALPGMM(Teacher):
         return {}
 
     def _fit_column(self, alps: np.ndarray, w: slice) -> np.ndarray | None:
-        """The ALP column of the fit rows: ``alps`` itself unless it overflowed or exceeds
-        ``2**ALP_FIT_EXPONENT``; then the ALPs scaled by a power of two (``None``: not finite)."""
+        """The ALP column of the fit rows (``None``: not finite): ``alps`` made finite and bounded
+        (:meth:`_bounded_column`), then scaled as ``alp_scale`` says (:func:`scale_alps`)."""
+        column = self._bounded_column(alps, w)
+        if column is None or self.alp_scale == "none":
+            return column
+        return scale_alps(column, self.alp_scale)
+
+    def _bounded_column(self, alps: np.ndarray, w: slice) -> np.ndarray | None:
+        """``alps`` itself unless it overflowed or exceeds ``2**ALP_FIT_EXPONENT``; then the ALPs
+        scaled by a power of two (``None``: not finite)."""
         with np.errstate(over="ignore", invalid="ignore"):
             if not np.isfinite(alps).all():
                 # |r - r_nn| overflowed: |r/2 - r_nn/2| cannot (halving is exact but for
@@ -390,195 +438,25 @@ class ALPGMM(Teacher):
         """Rewards (as the teacher sees them) of the last ``fit_rate`` episodes."""
         return self.history_.rewards[max(0, self.history_.n - self.fit_rate) :]
 
-    # ------------------------------------------------------------------ state
-    def _get_scalars(self) -> dict[str, Any]:
-        return {
-            "n_random_samples": self.n_random_samples_,
-            "n_gmm_samples": self.n_gmm_samples_,
-            "has_gmm": self.gmm_ is not None,
-            "gmm_criterion": None if self.gmm_ is None else self.gmm_.criterion,
-            "gmm_log_likelihood": None if self.gmm_ is None else self.gmm_.log_likelihood,
-            "warned_clip": self._warned_clip,
-        }
 
-    def _set_scalars(self, s: dict[str, Any]) -> None:
-        self.n_random_samples_ = get_int(s, "n_random_samples", where="scalar")
-        self.n_gmm_samples_ = get_int(s, "n_gmm_samples", where="scalar")
-        self._warned_clip = get_bool(s, "warned_clip", where="scalar", default=False)
-        has_gmm = get_bool(s, "has_gmm", where="scalar")
-        pending = self._pending_gmm_arrays
-        del self._pending_gmm_arrays
-        if has_gmm != bool(pending) or (pending and len(pending) != len(_GMM_KEYS)):
-            raise ValueError(
-                f"scalar 'has_gmm' is {has_gmm} but the state holds the mixture arrays "
-                f"{sorted(pending)} (expected {'all of ' if has_gmm else 'none of '}"
-                f"{list(_GMM_KEYS)})"
-            )
-        self.gmm_ = self._restore_mixture(s, pending) if has_gmm else None
-        self._build_sampler()
+def scale_alps(column: np.ndarray, how: str) -> np.ndarray:
+    """The finite, non-negative ALP column divided by its maximum (``how="max"``) or by its
+    standard deviation (``"std"``); returned as it is for ``"none"``, when it is all 0, or (for
+    ``"std"``) when it is constant.
 
-    def _restore_mixture(self, s: dict[str, Any], arrays: dict[str, np.ndarray]) -> Mixture:
-        """The saved mixture, checked to be one this teacher could have fitted."""
-        dim = self.task_space.dim + 1
-        weights = get_float_array(arrays, "gmm_weights", (None,))
-        k = len(weights)
-        means = get_float_array(arrays, "gmm_means", (k, dim))
-        covariances = get_float_array(arrays, "gmm_covariances", (k, dim, dim))
-        scores = get_float_array(arrays, "gmm_scores", (None, 2), finite=False)
-        if s.get("gmm_criterion") != self.criterion:
-            raise ValueError(
-                f"scalar 'gmm_criterion' is {s.get('gmm_criterion')!r}, this teacher selects "
-                f"mixtures by {self.criterion!r}"
-            )
-        log_likelihood = get_real(s, "gmm_log_likelihood", where="scalar")
-        problem = mixture_problem(weights, means, covariances, log_likelihood, dim)
-        if problem is not None:
-            raise ValueError(f"the saved mixture (arrays 'gmm_*') is unusable: {problem}")
-        if k not in self.ks:
-            raise ValueError(f"array 'gmm_weights' has k = {k} components, outside k_range")
-        self._check_mixture_tasks(means, covariances)
-        self._check_scores(scores, k)
-        return Mixture(
-            weights=weights,
-            means=means,
-            covariances=covariances,
-            criterion=self.criterion,
-            scores=scores,
-            log_likelihood=log_likelihood,
-        )
-
-    def _check_mixture_tasks(self, means: np.ndarray, covariances: np.ndarray) -> None:
-        """Fitted task means and variances are bounded by the working box (whatever the EM did);
-        a saved mixture beyond that is damage (and could overflow the sampler)."""
-        d = self.task_space.dim
-        reach = float(max(np.abs(self._work_low).max(), np.abs(self._work_high).max()))
-        if np.abs(means[:, :d]).max() > 2.0 * reach:
-            raise ValueError(f"array 'gmm_means' has task means beyond +-{2.0 * reach!r}")
-        variances = np.diagonal(covariances, axis1=1, axis2=2)[:, :d]
-        if variances.max() > 16.0 * reach * reach + self.reg_covar:
-            raise ValueError(
-                "array 'gmm_covariances' has task variances larger than the task box allows"
-            )
-
-    def _check_scores(self, scores: np.ndarray, k: int) -> None:
-        """``(k, criterion)`` rows of distinct candidates, the lowest criterion being ``k``'s."""
-        ks, values = scores[:, 0], scores[:, 1]
-        if not len(scores):
-            raise ValueError("array 'gmm_scores' is empty")
-        if not all(float(c).is_integer() and int(c) in self.ks for c in ks):
-            raise ValueError(f"array 'gmm_scores' names candidates {ks.tolist()} outside k_range")
-        if len(set(ks.tolist())) != len(ks) or np.isnan(values).any():
-            raise ValueError("array 'gmm_scores' repeats a candidate or has a NaN criterion")
-        if ks[int(np.argmin(values))] != k:
-            raise ValueError(
-                f"array 'gmm_scores' selects k = {ks[int(np.argmin(values))]:g}, the saved "
-                f"mixture has k = {k}"
-            )
-
-    _FIT_KEYS = ("episode", "k", "mean_alp", "criterion")
-
-    def _get_arrays(self) -> dict[str, np.ndarray]:
-        arrays = self.history_.arrays()
-        keys = self._FIT_KEYS
-        arrays["fits"] = np.array(
-            [[f[key] for key in keys] for f in self.fits_], dtype=np.float64
-        ).reshape(len(self.fits_), len(keys))
-        if self.gmm_ is not None:
-            arrays["gmm_weights"] = self.gmm_.weights
-            arrays["gmm_means"] = self.gmm_.means
-            arrays["gmm_covariances"] = self.gmm_.covariances
-            arrays["gmm_scores"] = self.gmm_.scores
-        return arrays
-
-    def _set_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        self._reset_state()
-        extra = sorted(set(arrays) - {"tasks", "rewards", "nn_rewards", "fits", *_GMM_KEYS})
-        if extra:
-            raise ValueError(f"unexpected arrays {extra} for a {type(self).__name__}")
-        tasks = get_float_array(arrays, "tasks", (None, self.task_space.dim))
-        rewards = get_float_array(arrays, "rewards", (None,))
-        nn_rewards = get_float_array(arrays, "nn_rewards", (None,))
-        self.history_.set_arrays(tasks, rewards, nn_rewards)
-        self._check_history(tasks, rewards, nn_rewards)
-        keys = self._FIT_KEYS
-        fits = get_float_array(arrays, "fits", (None, len(keys)), finite=False)
-        self.fits_ = [dict(zip(keys, map(float, row), strict=True)) for row in fits]
-        self._pending_gmm_arrays = {k: arrays[k] for k in _GMM_KEYS if k in arrays}
-
-    def _check_history(self, tasks: np.ndarray, rewards: np.ndarray, nn: np.ndarray) -> None:
-        """Tasks inside the working box, rewards in [0, 1] with a reward range, and neighbour
-        rewards that are rewards of the history (own reward for the first episodes)."""
-        outside = (tasks < self._work_low) | (tasks > self._work_high)
-        if outside.any():
-            i, j = (int(v) for v in np.argwhere(outside)[0])
-            box = "unit cube" if self.normalize_tasks else "task bounds"
-            raise ValueError(
-                f"array 'tasks': episode {i} has coordinate {j} = {tasks[i, j]!r}, outside the "
-                f"{box} [{self._work_low[j]!r}, {self._work_high[j]!r}]"
-            )
-        if self.reward_range is not None:
-            for name, values in (("rewards", rewards), ("nn_rewards", nn)):
-                if ((values < 0.0) | (values > 1.0)).any():
-                    raise ValueError(
-                        f"array {name!r} must hold normalised rewards in [0, 1] (the teacher has "
-                        f"a reward_range), got values from {values.min()!r} to {values.max()!r}"
-                    )
-        first = min(len(rewards), MIN_NEIGHBOURS)
-        if (nn[:first] != rewards[:first]).any() or not np.isin(nn, rewards).all():
-            raise ValueError(
-                "array 'nn_rewards' does not match 'rewards' (the first episodes must be their "
-                "own neighbours, every value must be the reward of an episode)"
-            )
-
-    def _check_state(self) -> None:
-        n = self.history_.n
-        if self.n_episodes_ != n:
-            raise ValueError(f"'n_episodes' is {self.n_episodes_}, the history holds {n} episodes")
-        if self.n_gmm_samples_ and self.gmm_ is None:
-            raise ValueError(
-                f"scalar 'n_gmm_samples' is {self.n_gmm_samples_} but there is no mixture"
-            )
-        fits = np.array([[f[key] for key in self._FIT_KEYS] for f in self.fits_])
-        fits = fits.reshape(len(self.fits_), len(self._FIT_KEYS))
-        self._check_fit_schedule(fits[:, 0], n)
-        self._check_fit_columns(fits)
-
-    def _check_fit_schedule(self, episodes: np.ndarray, n: int) -> None:
-        """One fit record per fit episode ``first_fit_at + j * fit_rate <= n``, in order."""
-        first = self.first_fit_at
-        count = 0 if n < first else (n - first) // self.fit_rate + 1
-        expected = [first + self.fit_rate * j for j in range(count)]  # ints: no overflow
-        if episodes.tolist() != expected:
-            raise ValueError(
-                f"array 'fits' has {len(episodes)} records at episodes {episodes[:5].tolist()}..., "
-                f"a history of {n} episodes has {count} fits at episodes {expected[:5]}..."
-            )
-
-    def _check_fit_columns(self, fits: np.ndarray) -> None:
-        """k (0 for fits with no usable mixture, whose criterion is NaN), mean ALP, and the
-        agreement of the last fit that gave a mixture with the saved mixture."""
-        ks, mean_alp, criterion = fits[:, 1], fits[:, 2], fits[:, 3]
-        windows = np.minimum(fits[:, 0], self.fit_rate)
-        ok_k = (ks == 0) | ((ks >= self.k_range[0]) & (ks <= np.minimum(self.k_range[1], windows)))
-        if not (ok_k & (ks == np.round(ks))).all():
-            raise ValueError(f"array 'fits' has numbers of components {ks.tolist()} out of range")
-        if not (mean_alp >= 0).all():
-            raise ValueError("array 'fits' has a negative or NaN mean ALP")
-        if (np.isnan(criterion) != (ks == 0)).any():
-            raise ValueError("array 'fits' has a NaN criterion exactly where k > 0")
-        made = np.flatnonzero(ks > 0)
-        if (self.gmm_ is None) != (made.size == 0):
-            raise ValueError(
-                f"array 'fits' records {made.size} fits with a mixture, the state "
-                f"{'has no' if self.gmm_ is None else 'has a'} mixture"
-            )
-        if self.gmm_ is not None:
-            last = fits[made[-1]]
-            if last[1] != self.gmm_.k or last[3] != float(self.gmm_.scores[:, 1].min()):
-                raise ValueError(
-                    f"the last fit record with a mixture (k = {last[1]:g}, criterion "
-                    f"{last[3]!r}) does not describe the saved mixture (k = {self.gmm_.k})"
-                )
+    Positive factors only (no centring): the mixture's mean ALPs stay non-negative and their
+    ratios, which choose the component to sample from, are those of the unscaled ALPs.
+    """
+    if how == "none":
+        return column
+    top = float(column.max()) if column.size else 0.0
+    if not top > 0.0:
+        return column
+    unit = column / top  # in [0, 1]: the standard deviation below cannot overflow
+    if how == "max":
+        return unit
+    spread = float(unit.std())
+    return unit / spread if spread > 0.0 else column
 
 
 def _safe_cholesky(cov: np.ndarray) -> np.ndarray:

@@ -110,6 +110,10 @@ class Teacher(ABC):
     name: ClassVar[str] = ""
     #: Constructor keyword parameters (besides ``task_space`` and ``seed``), saved with the state.
     _param_names: ClassVar[tuple[str, ...]] = ()
+    #: Parameters added after the version-2 state layout, with their defaults (the constructor's).
+    #: A state file holds them only when they differ from these, and a file without them means
+    #: these: files of older versions of spalp load, and default teachers write the same files.
+    _late_params: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, task_space: TaskSpace, *, seed: int | None = None):
         if not isinstance(task_space, TaskSpace):
@@ -216,7 +220,7 @@ class Teacher(ABC):
             "teacher": type(self).name,
             "class": type(self).__name__,
             "task_space": self.task_space.to_dict(),
-            "params": self.get_params(),
+            "params": self._saved_params(),
             "n_episodes": self.n_episodes_,
             "rng": self.rng_.bit_generator.state,
             "scalars": self._get_scalars(),
@@ -251,7 +255,7 @@ class Teacher(ABC):
                 f"state was saved for {space!r}, this teacher has {self.task_space!r}"
             )
         params = _jsonable(self.get_params())
-        if _jsonable(meta.get("params")) != params:
+        if self._with_late_defaults(meta.get("params")) != params:
             raise TeacherStateError(
                 f"state was saved with parameters {meta.get('params')!r}, "
                 f"this teacher has {params!r}"
@@ -267,6 +271,19 @@ class Teacher(ABC):
                 raise
             detail = f"missing {exc}" if isinstance(exc, KeyError) else str(exc)
             raise TeacherStateError(f"teacher state is incomplete or malformed: {detail}") from exc
+
+    def _saved_params(self) -> dict[str, Any]:
+        """:meth:`get_params` less the :attr:`_late_params` left at their defaults."""
+        late = _jsonable(self._late_params)
+        return {
+            k: v for k, v in self.get_params().items() if k not in late or _jsonable(v) != late[k]
+        }
+
+    def _with_late_defaults(self, params: Any) -> Any:
+        """Saved ``params`` (JSON form) completed with the defaults of absent late parameters."""
+        if not isinstance(params, dict):
+            return _jsonable(params)
+        return _jsonable({**self._late_params, **params})
 
     def _restore(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
         """Set the generator, arrays, scalars and episode count of ``meta`` / ``arrays`` and check

@@ -33,14 +33,18 @@ class FitRecord:
     criterion: the model-selection score of the chosen mixture (AIC / BIC; NaN for ``k = 0``).
     tasks: float64 ``(w, d)``: the fit window's tasks, unit cube.
     alps: float64 ``(w,)``: the ALP column the EM was fitted on (SPALP: the squashed ALPs; a
-        window with ALPs beyond 2**64 is scaled down by a power of two, see docs/teachers.md).
+        window with ALPs beyond 2**64 is scaled down by a power of two; with ``alp_scale="max"``
+        or ``"std"`` divided by its maximum or standard deviation, see docs/teachers.md). The
+        ALP coordinate of ``means`` and ``covariances`` is in these units; ``mean_alp`` is not.
     weights: float64 ``(k,)``, or ``None``.
     means: float64 ``(k, d + 1)``: unit-cube task coordinates, then the ALP; or ``None``.
     covariances: float64 ``(k, d + 1, d + 1)`` in the same coordinates; or ``None``.
     alpha: SPALP's squashing parameter for this fit (``inf`` while squashing is off); ``None``
         for teachers without one.
     regularized: whether SPALP's squashing was on; ``None`` for teachers without it.
-    reward_bound: SPALP's bound ``r_b``; ``None`` for teachers without one.
+    reward_bound: SPALP's bound ``r_b`` in force at this fit (with a ladder, the rung the
+        window's mean reward was compared with and alpha solved for); ``None`` for teachers
+        without one.
     log: the fit's row of the teacher's fit log (``fits_``): name -> float, e.g. ``episode``,
         ``k``, ``mean_alp``, ``criterion`` (and SPALP's ``alpha``, ``regularized``,
         ``mean_reward``). This is what ``fits.csv`` holds.
