@@ -126,7 +126,11 @@ def plot_alpha(run: RunLike, out_png: PathLike) -> Path:
         ms=3,
         label="fit window mean reward",
     )
-    if r_b is not None:
+    rungs = fits.get("reward_bound")
+    if rungs is not None and np.unique(rungs).size > 1:  # a ladder: the bound in force per fit
+        x, y = np.append(ep, end), np.append(rungs, rungs[-1])
+        ax_r.step(x, y, where="post", color="tab:red", ls="--", lw=1.2, label="r_b (ladder)")
+    elif r_b is not None:
         ax_r.axhline(r_b, color="tab:red", ls="--", lw=1.2, label=f"bound r_b = {bound}")
     ax_r.set_ylabel("mean shifted reward\n(normalised, in [-1, 0])")
     ax_r.set_xlabel("episodes")
