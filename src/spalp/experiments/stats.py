@@ -55,19 +55,17 @@ def _interval(
     if np.ptp(a) == 0 and np.ptp(b) == 0:  # no spread: the interval is the point itself
         d = float(a.mean() - b.mean())
         return d, d
-    res = stats.bootstrap(
-        (a, b), lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
-        confidence_level=confidence, n_resamples=n_resamples, method="BCa",
-        rng=np.random.default_rng(seed), vectorized=True,
-    )  # fmt: skip
-    low, high = res.confidence_interval
-    if not (math.isfinite(low) and math.isfinite(high)):  # BCa undefined: fall back
+    def run(method: str) -> tuple[float, float]:
         res = stats.bootstrap(
             (a, b), lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
-            confidence_level=confidence, n_resamples=n_resamples, method="percentile",
+            confidence_level=confidence, n_resamples=n_resamples, method=method,
             rng=np.random.default_rng(seed), vectorized=True,
         )  # fmt: skip
-        low, high = res.confidence_interval
+        return res.confidence_interval
+
+    low, high = run("BCa")
+    if not (math.isfinite(low) and math.isfinite(high)):  # BCa undefined: fall back
+        low, high = run("percentile")
     return float(low), float(high)
 
 
