@@ -275,6 +275,27 @@ def _add_table1_parser(sub: argparse._SubParsersAction) -> None:
     t1.add_argument("--no-plots", action="store_true")
     t1.add_argument("--quiet", action="store_true")
     t1.set_defaults(func=_cmd_table1)
+    bey = rep_sub.add_parser(
+        "beyond", help="SPALP's proposed improvements vs the best-tuned ALP-GMM, held-out seeds"
+    )
+    bey.add_argument("--quick", action="store_true", help="2 rows, 2+2 seeds, 4000 episodes")
+    bey.add_argument("--jobs", **_flag(TOY_SCHEMA, "jobs"))
+    bey.add_argument("--out", **_flag(TOY_SCHEMA, "out"), required=True)
+    bey.add_argument("--quiet", action="store_true")
+    bey.set_defaults(func=_cmd_beyond)
+
+
+def _cmd_beyond(args: argparse.Namespace) -> int:
+    from spalp.experiments.beyond import PROTOCOL, QUICK_PROTOCOL, run_protocol
+
+    command = "spalp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
+    protocol = QUICK_PROTOCOL if args.quick else PROTOCOL
+    report = run_protocol(
+        protocol, Path(args.out), jobs=args.jobs, progress=not args.quiet, command=command
+    )
+    print(report.read_text(encoding="utf-8"), end="")
+    print(f"report: {report}")
+    return 0
 
 
 def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:

@@ -1,0 +1,201 @@
+"""``spalp reproduce beyond``: SPALP's proposed improvements against the best-tuned ALP-GMM.
+
+An honest protocol in two phases, both through the sweep machinery (resumable, any backend):
+
+1. **Tuning.** Every variant (ALP-GMM, SPALP, SPALP with a ladder bound) has a grid of option
+   values of the *same size* (the same tuning budget for the baseline as for SPALP). Every grid
+   point runs on every configuration with the **tuning seeds** (100-109); per (variant,
+   configuration) the grid point with the best mean final % mastered is chosen.
+2. **Held out.** The chosen point of each variant runs on the **held-out seeds** (0-9), never used
+   for choosing. Each variant is compared with the chosen ALP-GMM of its configuration: the mean
+   difference, its 95 % bootstrap interval and Welch's p, Holm-corrected over the family
+   (:mod:`spalp.experiments.stats`).
+
+The configurations are Table 1's eight rows and the harder rows of ``docs/results/harder_toy.md``
+(calibrated with random and ALP-GMM only). ``--quick`` runs a small version (two rows, two seeds
+per phase, short runs, two grid points) in a few minutes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spalp.experiments.runs import RunSpec
+from spalp.experiments.stats import Comparison, compare_family
+from spalp.experiments.table1 import TOY_CONFIGS, env_label
+
+__all__ = ["PROTOCOL", "QUICK_PROTOCOL", "Protocol", "choose", "heldout_specs", "tuning_specs"]
+
+#: Harder rows (docs/results/harder_toy.md): label -> HypercubeEnv options.
+HARDER = {
+    "d2c20": {"dims": 2, "cubes_per_dim": 20},
+    "d3c8": {"dims": 3, "cubes_per_dim": 8},
+    "d2c20t4": {"dims": 2, "cubes_per_dim": 20, "task_dims": 4},
+}
+
+
+def _configs() -> dict[str, dict[str, Any]]:
+    rows = {
+        env_label(d, growth, tl): {"dims": d, "cubes_per_dim": n, "growth": growth,
+                                   "transfer": tl}
+        for d, n, growth, tl in TOY_CONFIGS
+    }  # fmt: skip
+    return {**rows, **{k: {"growth": "linear", "transfer": False, **v} for k, v in HARDER.items()}}
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """What the protocol runs: variants -> (teacher, fixed options, grid), rows, seeds, length."""
+
+    variants: dict[str, tuple[str, dict[str, Any], dict[str, list[Any]]]]
+    configs: dict[str, dict[str, Any]]
+    tuning_seeds: tuple[int, ...]
+    heldout_seeds: tuple[int, ...]
+    episodes: int
+
+    def points(self, variant: str) -> list[dict[str, Any]]:
+        """The grid points (option dicts) of ``variant``, fixed options included."""
+        _, fixed, grid = self.variants[variant]
+        keys = sorted(grid)
+        return [{**fixed, **dict(zip(keys, vals, strict=True))}
+                for vals in itertools.product(*(grid[k] for k in keys))]  # fmt: skip
+
+
+#: The full protocol: 4 grid points per variant (equal budgets), 11 rows, 10 + 10 seeds.
+PROTOCOL = Protocol(
+    variants={
+        "alp-gmm": ("alp-gmm", {}, {"max_history": [None, 2000], "alp_scale": ["none", "max"]}),
+        "spalp": ("spalp", {}, {"reward_bound": [-0.05, -0.2], "max_history": [None, 2000]}),
+        "spalp-ladder": (
+            "spalp", {"reward_bound": -0.2},
+            {"ladder_step": [0.1, 0.2], "max_history": [None, 2000]},
+        ),
+    },
+    configs=_configs(),
+    tuning_seeds=tuple(range(100, 110)),
+    heldout_seeds=tuple(range(10)),
+    episodes=40_000,
+)
+#: ``--quick``: 2 grid points per variant, 2 rows, 2 + 2 seeds, 4000 episodes.
+QUICK_PROTOCOL = Protocol(
+    variants={
+        "alp-gmm": ("alp-gmm", {}, {"max_history": [None, 2000]}),
+        "spalp": ("spalp", {}, {"reward_bound": [-0.05, -0.2]}),
+        "spalp-ladder": ("spalp", {"reward_bound": -0.2}, {"ladder_step": [0.1, 0.2]}),
+    },
+    configs={k: v for k, v in _configs().items() if k in ("d2-linear-notl", "d2c20")},
+    tuning_seeds=(100, 101),
+    heldout_seeds=(0, 1),
+    episodes=4000,
+)
+
+
+def _label(variant: str, options: dict[str, Any], fixed: dict[str, Any]) -> str:
+    varied = {k: v for k, v in sorted(options.items()) if fixed.get(k, object()) != v}
+    return variant + "".join(f"-{k}{v}" for k, v in varied.items())
+
+
+def _spec(p: Protocol, variant: str, options: dict[str, Any], config: str, seed: int) -> RunSpec:
+    name, fixed, _ = p.variants[variant]
+    return RunSpec(
+        kind="toy", env=dict(p.configs[config]), teacher={"name": name, "options": options},
+        seed=seed, episodes=p.episodes,
+        labels={"env": config, "teacher": _label(variant, options, fixed)},
+    )  # fmt: skip
+
+
+def tuning_specs(p: Protocol) -> list[RunSpec]:
+    """Phase 1: every grid point of every variant on every row, tuning seeds."""
+    return [
+        _spec(p, v, options, c, s)
+        for v in p.variants for options in p.points(v) for c in p.configs for s in p.tuning_seeds
+    ]  # fmt: skip
+
+
+def choose(p: Protocol, summaries: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict]:
+    """Per (variant, row): the grid point with the best mean final % mastered on tuning seeds
+    (the first grid point on a tie)."""
+    scores: dict[tuple[str, str], list[float]] = {}
+    for s in summaries:
+        scores.setdefault((s["labels"]["env"], s["labels"]["teacher"]), []).append(
+            float(s["final_mastered"])
+        )
+    chosen = {}
+    for v in p.variants:
+        _, fixed, _ = p.variants[v]
+        for c in p.configs:
+            means = [(np.mean(scores.get((c, _label(v, o, fixed)), [np.nan])), i, o)
+                     for i, o in enumerate(p.points(v))]  # fmt: skip
+            best = max(means, key=lambda t: (-np.inf if np.isnan(t[0]) else t[0], -t[1]))
+            chosen[(v, c)] = best[2]
+    return chosen
+
+
+def heldout_specs(p: Protocol, chosen: dict[tuple[str, str], dict]) -> list[RunSpec]:
+    """Phase 2: each variant's chosen point on its row, held-out seeds."""
+    return [_spec(p, v, o, c, s) for (v, c), o in chosen.items() for s in p.heldout_seeds]
+
+
+def compare_heldout(
+    p: Protocol, summaries: Sequence[dict[str, Any]]
+) -> dict[str, Comparison]:
+    """``"<row> | <variant>"`` -> the variant against the row's chosen ALP-GMM, Holm-corrected."""
+    values: dict[tuple[str, str], list[float]] = {}
+    for s in summaries:
+        label = s["labels"]["teacher"]
+        variant = max((v for v in p.variants if label == v or label.startswith(v + "-")), key=len)
+        values.setdefault((s["labels"]["env"], variant), []).append(float(s["final_mastered"]))
+    pairs = {
+        f"{c} | {v}": (values[(c, v)], values[(c, "alp-gmm")])
+        for c in p.configs for v in p.variants
+        if v != "alp-gmm" and (c, v) in values and (c, "alp-gmm") in values
+    }  # fmt: skip
+    return compare_family(pairs)
+
+
+def report(p: Protocol, chosen: dict, heldout: Sequence[dict[str, Any]], command: str) -> str:
+    """The Markdown report: chosen options, held-out means, differences with intervals."""
+    family = compare_heldout(p, heldout)
+    lines = [
+        "# SPALP beyond the paper: held-out comparison", "", f"Produced by `{command}`.", "",
+        f"Tuning seeds {list(p.tuning_seeds)}, held-out seeds {list(p.heldout_seeds)}, "
+        f"{p.episodes} episodes per run. Options chosen on the tuning seeds only:", "",
+        "| row | variant | chosen options |", "|---|---|---|",
+    ]  # fmt: skip
+    lines += [f"| {c} | {v} | `{json.dumps(o, sort_keys=True)}` |" for (v, c), o in chosen.items()]
+    lines += ["", "Held out: variant minus the row's best-tuned ALP-GMM (final % mastered), 95 % "
+              "bootstrap interval, Welch p, Holm-corrected p over the family:", "",
+              "| row | variant | difference | 95 % interval | p | p (Holm) |",
+              "|---|---|---:|---|---:|---:|"]  # fmt: skip
+    for name, r in family.items():
+        row, variant = name.split(" | ")
+        lines.append(f"| {row} | {variant} | {r.difference:+.2f} | [{r.low:+.2f}, {r.high:+.2f}] "
+                     f"| {r.p:.3g} | {r.p_holm:.3g} |")  # fmt: skip
+    wins = [n for n, r in family.items() if r.significant and r.difference > 0]
+    losses = [n for n, r in family.items() if r.significant and r.difference < 0]
+    lines += ["", f"Significantly better than the best-tuned ALP-GMM (Holm p < 0.05): "
+              f"{', '.join(wins) or 'none'}; significantly worse: {', '.join(losses) or 'none'}."]
+    return "\n".join(lines) + "\n"
+
+
+def run_protocol(p: Protocol, out: Path, *, jobs: int | None, progress: bool, command: str) -> Path:
+    """Both phases into ``out/tuning`` and ``out/heldout``; writes and returns ``out/beyond.md``."""
+    from spalp._atomic import atomic_write_text
+    from spalp.experiments import toy  # noqa: F401 (registers the toy run kind)
+    from spalp.experiments.sweep import run_sweep
+
+    tuning = run_sweep(tuning_specs(p), out / "tuning", jobs=jobs, progress=progress)
+    if not tuning.ok:
+        raise RuntimeError(f"{len(tuning.failures)} tuning run(s) failed; see {out / 'tuning'}")
+    chosen = choose(p, tuning.summaries)
+    heldout = run_sweep(heldout_specs(p, chosen), out / "heldout", jobs=jobs, progress=progress)
+    if not heldout.ok:
+        raise RuntimeError(f"{len(heldout.failures)} held-out run(s) failed; see {out / 'heldout'}")
+    return atomic_write_text(out / "beyond.md", report(p, chosen, heldout.summaries, command))

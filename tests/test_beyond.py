@@ -1,0 +1,71 @@
+"""``spalp reproduce beyond``: tuned on tuning seeds, reported on held-out seeds, equal budgets."""
+
+from __future__ import annotations
+
+import json
+
+from spalp.cli import main
+from spalp.experiments.beyond import (
+    PROTOCOL,
+    QUICK_PROTOCOL,
+    Protocol,
+    choose,
+    heldout_specs,
+    run_protocol,
+    tuning_specs,
+)
+
+TINY = Protocol(
+    variants={
+        "alp-gmm": ("alp-gmm", {"fit_rate": 50}, {"max_history": [None, 300]}),
+        "spalp": ("spalp", {"fit_rate": 50}, {"reward_bound": [-0.05, -0.3]}),
+    },
+    configs={"d2-linear-notl": {"dims": 2, "cubes_per_dim": 10, "growth": "linear",
+                                "transfer": False}},
+    tuning_seeds=(100, 101),
+    heldout_seeds=(0, 1),
+    episodes=600,
+)  # fmt: skip
+
+
+def test_every_variant_gets_the_same_tuning_budget():
+    for protocol in (PROTOCOL, QUICK_PROTOCOL):
+        sizes = {len(protocol.points(v)) for v in protocol.variants}
+        assert len(sizes) == 1, sizes
+    assert set(PROTOCOL.tuning_seeds).isdisjoint(PROTOCOL.heldout_seeds)
+    assert PROTOCOL.tuning_seeds == tuple(range(100, 110))
+    assert PROTOCOL.heldout_seeds == tuple(range(10))
+    assert {"d2c20", "d3c8", "d2c20t4", "d2-linear-notl", "d3-sigmoid-tl"} <= set(PROTOCOL.configs)
+
+
+def test_phases_never_mix_their_seeds():
+    tuning = tuning_specs(TINY)
+    assert {s.seed for s in tuning} == {100, 101}
+    assert len(tuning) == 2 * 2 * 1 * 2  # variants x points x rows x seeds
+    fake = [{"labels": s.labels, "final_mastered": float(i)} for i, s in enumerate(tuning)]
+    chosen = choose(TINY, fake)  # the later specs score higher: the second point wins
+    assert chosen[("alp-gmm", "d2-linear-notl")] == {"fit_rate": 50, "max_history": 300}
+    assert chosen[("spalp", "d2-linear-notl")] == {"fit_rate": 50, "reward_bound": -0.3}
+    held = heldout_specs(TINY, chosen)
+    assert {s.seed for s in held} == {0, 1} and len(held) == 2 * 2
+
+
+def test_protocol_runs_end_to_end(tmp_path):
+    report = run_protocol(TINY, tmp_path, jobs=1, progress=False, command="test")
+    text = report.read_text()
+    assert "| d2-linear-notl | spalp |" in text and "p (Holm)" in text
+    tuning_seeds = {json.loads(p.read_text())["seed"]
+                    for p in (tmp_path / "tuning" / "runs").rglob("config.json")}  # fmt: skip
+    heldout_seeds = {json.loads(p.read_text())["seed"]
+                     for p in (tmp_path / "heldout" / "runs").rglob("config.json")}  # fmt: skip
+    assert tuning_seeds == {100, 101} and heldout_seeds == {0, 1}
+    again = run_protocol(TINY, tmp_path, jobs=1, progress=False, command="test")
+    assert again.read_text() == text  # resumed: nothing redone, same report
+
+
+def test_quick_command_line(tmp_path, capsys):
+    out = tmp_path / "beyond"
+    assert main(["reproduce", "beyond", "--quick", "--out", str(out), "--jobs", "2",
+                 "--quiet"]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert "held-out comparison" in printed and (out / "beyond.md").is_file()
