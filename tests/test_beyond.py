@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from spalp.cli import main
 from spalp.experiments.beyond import (
     PROTOCOL,
@@ -11,6 +13,7 @@ from spalp.experiments.beyond import (
     Protocol,
     choose,
     heldout_specs,
+    only_rows,
     run_protocol,
     tuning_specs,
 )
@@ -69,3 +72,9 @@ def test_quick_command_line(tmp_path, capsys):
                  "--quiet"]) == 0  # fmt: skip
     printed = capsys.readouterr().out
     assert "held-out comparison" in printed and (out / "beyond.md").is_file()
+
+
+def test_rows_can_be_chosen_and_unknown_ones_are_refused():
+    assert list(only_rows(PROTOCOL, ["d3c8", "d2c20"]).configs) == ["d3c8", "d2c20"]
+    with pytest.raises(ValueError, match="unknown row"):
+        only_rows(PROTOCOL, ["d9"])

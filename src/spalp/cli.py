@@ -279,6 +279,7 @@ def _add_table1_parser(sub: argparse._SubParsersAction) -> None:
         "beyond", help="SPALP's proposed improvements vs the best-tuned ALP-GMM, held-out seeds"
     )
     bey.add_argument("--quick", action="store_true", help="2 rows, 2+2 seeds, 4000 episodes")
+    bey.add_argument("--rows", nargs="+", help="only these rows (default: all of the protocol)")
     bey.add_argument("--jobs", **_flag(TOY_SCHEMA, "jobs"))
     bey.add_argument("--out", **_flag(TOY_SCHEMA, "out"), required=True)
     bey.add_argument("--quiet", action="store_true")
@@ -286,10 +287,12 @@ def _add_table1_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_beyond(args: argparse.Namespace) -> int:
-    from spalp.experiments.beyond import PROTOCOL, QUICK_PROTOCOL, run_protocol
+    from spalp.experiments.beyond import PROTOCOL, QUICK_PROTOCOL, only_rows, run_protocol
 
     command = "spalp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
     protocol = QUICK_PROTOCOL if args.quick else PROTOCOL
+    if args.rows is not None:
+        protocol = only_rows(protocol, args.rows)
     report = run_protocol(
         protocol, Path(args.out), jobs=args.jobs, progress=not args.quiet, command=command
     )

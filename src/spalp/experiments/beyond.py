@@ -31,7 +31,15 @@ from spalp.experiments.runs import RunSpec
 from spalp.experiments.stats import Comparison, compare_family
 from spalp.experiments.table1 import TOY_CONFIGS, env_label
 
-__all__ = ["PROTOCOL", "QUICK_PROTOCOL", "Protocol", "choose", "heldout_specs", "tuning_specs"]
+__all__ = [
+    "PROTOCOL",
+    "QUICK_PROTOCOL",
+    "Protocol",
+    "choose",
+    "heldout_specs",
+    "only_rows",
+    "tuning_specs",
+]
 
 #: Harder rows (docs/results/harder_toy.md): label -> HypercubeEnv options.
 HARDER = {
@@ -95,6 +103,15 @@ QUICK_PROTOCOL = Protocol(
     heldout_seeds=(0, 1),
     episodes=4000,
 )
+
+
+def only_rows(p: Protocol, rows: Sequence[str]) -> Protocol:
+    """``p`` restricted to ``rows`` (``ValueError`` naming an unknown row and the known ones)."""
+    unknown = [r for r in rows if r not in p.configs]
+    if unknown:
+        raise ValueError(f"unknown row(s) {unknown}; rows: {', '.join(p.configs)}")
+    configs = {r: p.configs[r] for r in rows}
+    return Protocol(p.variants, configs, p.tuning_seeds, p.heldout_seeds, p.episodes)
 
 
 def _label(variant: str, options: dict[str, Any], fixed: dict[str, Any]) -> str:
