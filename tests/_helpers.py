@@ -36,3 +36,24 @@ def rl_cli(*argv: str) -> int:
     except SystemExit as exc:  # a bad flag: argparse printed why, as under `spalp`
         return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
     return args.func(args)
+
+
+#: A training config small enough for tests (tiny networks, short episodes, two test tasks).
+TINY_TRAIN_CONFIG = """
+[sac]
+buffer_size = 5000
+batch_size = 32
+learning_starts = 200
+net_arch = [16, 16]
+device = "cpu"
+
+[teacher]
+fit_rate = 10
+
+[env]
+max_episode_steps = 60
+
+[evaluation]
+n_tasks = 2
+max_episode_steps = 40
+"""

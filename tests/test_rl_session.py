@@ -15,6 +15,7 @@ pytest.importorskip("gymnasium")
 import torch  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
 
+from _helpers import TINY_TRAIN_CONFIG as TINY  # noqa: E402
 from _helpers import rl_cli  # noqa: E402
 from spalp import TaskSpace  # noqa: E402
 from spalp.rl.eval_logs import EvaluationLog  # noqa: E402
@@ -29,25 +30,8 @@ from spalp.teachers import make  # noqa: E402
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-#: 100 steps: below learning_starts (200), and at most 1 episode (60 steps) of the 10 to a fit.
-TINY = """
-[sac]
-buffer_size = 5000
-batch_size = 32
-learning_starts = 200
-net_arch = [16, 16]
-device = "cpu"
-
-[teacher]
-fit_rate = 10
-
-[env]
-max_episode_steps = 60
-
-[evaluation]
-n_tasks = 2
-max_episode_steps = 40
-"""
+# With TINY_TRAIN_CONFIG (tests/_helpers.py), 100 steps stay below learning_starts (200)
+# and give at most 1 episode (60 steps) of the 10 before a fit.
 
 
 @pytest.fixture

@@ -17,6 +17,7 @@ from stable_baselines3 import SAC  # noqa: E402
 from stable_baselines3.common.callbacks import CallbackList  # noqa: E402
 from stable_baselines3.common.logger import configure  # noqa: E402
 
+from _helpers import TINY_TRAIN_CONFIG as TINY  # noqa: E402
 from _helpers import rl_cli  # noqa: E402
 from spalp import TaskSpace  # noqa: E402
 from spalp.rl.callbacks import (  # noqa: E402
@@ -43,24 +44,6 @@ from spalp.teachers import Teacher, make  # noqa: E402
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 SPACE = TaskSpace.unit(2)
 
-TINY = """
-[sac]
-buffer_size = 5000
-batch_size = 32
-learning_starts = 200
-net_arch = [16, 16]
-device = "cpu"
-
-[teacher]
-fit_rate = 10
-
-[env]
-max_episode_steps = 60
-
-[evaluation]
-n_tasks = 2
-max_episode_steps = 40
-"""
 
 
 # ---------------------------------------------------------------------- config and profiles

@@ -55,7 +55,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv, VectorEnv, VectorWrapper
 
-from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env
+from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env, tasks_in_flight
 
 try:  # Gymnasium >= 1.1
     from gymnasium.vector import AutoresetMode
@@ -290,20 +290,11 @@ class CurriculumVectorEnv(VectorWrapper):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Make the next ``reset()`` resume the tasks of :meth:`state_dict` (same ``n_envs``)."""
-        check = self.teacher.task_space.check
-        try:
-            current = [check(t, what="saved task") for t in state["current"]]
-            queued = [None if t is None else check(t, what="saved task") for t in state["queued"]]
-            n_reported = int(state["n_reported"])
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"not a CurriculumVectorEnv state: {exc!r}") from exc
-        if len(current) != self.num_envs or len(queued) != self.num_envs:
-            raise ValueError(
-                f"curriculum state holds tasks for {len(current)} workers, this vector env has "
-                f"{self.num_envs}; resume with the same n_envs"
-            )
+        current, queued, self.n_reported_ = tasks_in_flight(
+            state, self.teacher.task_space, self.num_envs, owner="CurriculumVectorEnv",
+            kind="vector env", queued_may_be_empty=True,
+        )  # fmt: skip
         self._restore = {"current": current, "queued": queued}
-        self.n_reported_ = n_reported
 
 
 def _autoreset_mode_of(env: VectorEnv) -> AutoresetMode:

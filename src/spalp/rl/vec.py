@@ -44,7 +44,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
 
-from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env
+from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env, tasks_in_flight
 
 __all__ = ["CurriculumVecEnv", "make_curriculum_vec_env"]
 
@@ -181,19 +181,10 @@ class CurriculumVecEnv(VecEnvWrapper):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Make the next ``reset()`` resume the tasks of :meth:`state_dict` (same ``n_envs``)."""
-        try:
-            current = [self.teacher.task_space.check(t) for t in state["current"]]
-            queued = [self.teacher.task_space.check(t) for t in state["queued"]]
-            n_reported = int(state["n_reported"])
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"not a CurriculumVecEnv state: {exc!r}") from exc
-        if len(current) != self.num_envs or len(queued) != self.num_envs:
-            raise ValueError(
-                f"curriculum state holds tasks for {len(current)} workers, this vec env has "
-                f"{self.num_envs}; resume with the same n_envs"
-            )
+        current, queued, self.n_reported_ = tasks_in_flight(
+            state, self.teacher.task_space, self.num_envs, owner="CurriculumVecEnv", kind="vec env"
+        )
         self._restore = {"current": current, "queued": queued}
-        self.n_reported_ = n_reported
 
 
 def make_curriculum_vec_env(

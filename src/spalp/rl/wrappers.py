@@ -232,3 +232,34 @@ def build_env(env: str | Callable[[], gym.Env], kwargs: dict[str, Any]) -> gym.E
 
         return gym.make(env, **kwargs)
     return env()
+
+
+def tasks_in_flight(
+    state: dict[str, Any],
+    space: TaskSpace,
+    n_envs: int,
+    *,
+    owner: str,
+    kind: str,
+    queued_may_be_empty: bool = False,
+) -> tuple[list[np.ndarray], list[np.ndarray | None], int]:
+    """``(current, queued, n_reported)`` of a vectorised curriculum's ``state_dict``, validated.
+
+    ``owner`` (the class) and ``kind`` (``"vec env"``, ``"vector env"``) word the errors;
+    ``queued_may_be_empty`` admits ``None`` queued tasks (Gymnasium's NEXT_STEP autoreset).
+    """
+    def check(task: Any) -> np.ndarray:
+        return space.check(task, what="saved task")
+
+    try:
+        current = [check(t) for t in state["current"]]
+        queued = [None if t is None and queued_may_be_empty else check(t) for t in state["queued"]]
+        n_reported = int(state["n_reported"])
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"not a {owner} state: {exc!r}") from exc
+    if len(current) != n_envs or len(queued) != n_envs:
+        raise ValueError(
+            f"curriculum state holds tasks for {len(current)} workers, this {kind} has "
+            f"{n_envs}; resume with the same n_envs"
+        )
+    return current, queued, n_reported
