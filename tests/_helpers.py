@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -57,3 +62,33 @@ max_episode_steps = 60
 n_tasks = 2
 max_episode_steps = 40
 """
+
+
+# ---------------------------------------------------------------- editing teacher state files
+#: An edit of a state file's (metadata, arrays), in place.
+StateEdit = Callable[[dict[str, Any], dict[str, np.ndarray]], None]
+
+
+def rewrite_state(path: Path, edit: StateEdit) -> Path:
+    """A copy of the state file ``path`` (``edited.npz`` beside it) with ``edit`` applied."""
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(arrays.pop("__meta__").tobytes().decode("utf-8"))
+    edit(meta, arrays)
+    arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode("utf-8"), np.uint8)
+    out = path.with_name("edited.npz")
+    np.savez(out, **arrays)
+    return out
+
+def edit_array(name: str, change: Callable[[np.ndarray], np.ndarray]) -> Callable[..., None]:
+    def edit(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        arrays[name] = change(arrays[name].copy())
+
+    return edit
+
+def put_value(index: Any, value: Any) -> Callable[[np.ndarray], np.ndarray]:
+    def change(a: np.ndarray) -> np.ndarray:
+        a[index] = value
+        return a
+
+    return change

@@ -18,6 +18,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import spalp.teachers.covar_gmm as covar_module
+from _helpers import edit_array as _arr
+from _helpers import put_value as _put
+from _helpers import rewrite_state as rewrite
 from spalp import TaskSpace
 from spalp.teachers import CovarGMM, Teacher, TeacherStateError, get_class, make
 from spalp.teachers._gmm import Mixture
@@ -308,30 +311,10 @@ def saved(tmp_path: Path) -> Path:
     return t.save(tmp_path / "covar.npz")
 
 
-def rewrite(path: Path, edit: Callable[[dict[str, Any], dict[str, np.ndarray]], None]) -> Path:
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files}
-    meta = json.loads(arrays.pop("__meta__").tobytes().decode("utf-8"))
-    edit(meta, arrays)
-    arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode("utf-8"), np.uint8)
-    out = path.with_name("edited.npz")
-    np.savez(out, **arrays)
-    return out
 
 
-def _arr(name: str, change: Callable[[np.ndarray], np.ndarray]) -> Callable[..., None]:
-    def edit(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
-        arrays[name] = change(arrays[name].copy())
-
-    return edit
 
 
-def _put(index: Any, value: Any) -> Callable[[np.ndarray], np.ndarray]:
-    def change(a: np.ndarray) -> np.ndarray:
-        a[index] = value
-        return a
-
-    return change
 
 
 def _meta(*path: str, value: Any) -> Callable[..., None]:
