@@ -15,6 +15,11 @@
   200)`` (clipped Gaussian; needs MuJoCo, as it imports ``spalp.envs.ball_catching``).
 - ``ball_catching_uniform_test_set.json``: 200 contexts uniform over the context box,
   ``draw_test_set(TASK_SPACE, 200, BALL_CATCHING_UNIFORM_SEED)`` (the SPALP paper's "random tasks").
+- ``point_mass_target_test_set.json``: 50 point-mass contexts (gate position, width, friction)
+  from the target distribution mu(c), ``sample_target_context(numpy.random.default_rng(
+  POINT_MASS_TARGET_SEED), 50)`` (clipped Gaussian; SPDL's evaluation draws 50 contexts from mu).
+- ``point_mass_uniform_test_set.json``: 50 contexts uniform over the context box,
+  ``draw_test_set(TASK_SPACE, 50, POINT_MASS_UNIFORM_SEED)``.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ from spalp.rl.profiles import get_profile
 from spalp.rl.test_sets import (
     BALL_CATCHING_TARGET_SEED,
     BALL_CATCHING_UNIFORM_SEED,
+    POINT_MASS_TARGET_SEED,
+    POINT_MASS_UNIFORM_SEED,
     STUMP_TRACKS_ORIGINAL_SEED,
     STUMP_TRACKS_SEED,
     draw_original_stump_tracks,
@@ -111,9 +118,39 @@ def ball_catching() -> dict[str, str]:
     }
 
 
+def point_mass() -> dict[str, str]:
+    """``{file name: JSON text}`` of the two point-mass test sets."""
+    from spalp.envs.point_mass import TASK_SPACE, sample_target_context
+
+    n = 50
+    target = sample_target_context(np.random.default_rng(POINT_MASS_TARGET_SEED), n)
+    uniform = draw_test_set(TASK_SPACE, n, POINT_MASS_UNIFORM_SEED)
+    return {
+        "point_mass_target_test_set.json": _document(
+            "point-mass-target",
+            f"{n} point-mass contexts [gate_position, gate_width, friction] from the target "
+            "distribution mu(c): spalp.envs.point_mass.sample_target_context("
+            "numpy.random.default_rng(seed), n) (independent Gaussians, mean (2.5, 0.5, 0), "
+            "standard deviations (4e-3, 3.75e-3, 2e-3), clipped to the bounds)",
+            POINT_MASS_TARGET_SEED,
+            TASK_SPACE,
+            target,
+        ),
+        "point_mass_uniform_test_set.json": _document(
+            "point-mass-uniform",
+            f"{n} point-mass contexts [gate_position, gate_width, friction] drawn uniformly over "
+            "the context box with numpy.random.default_rng(seed).random((n, 3)) mapped to the box",
+            POINT_MASS_UNIFORM_SEED,
+            TASK_SPACE,
+            uniform,
+        ),
+    }
+
+
 BUILDERS: dict[str, Callable[[], dict[str, str]]] = {
     "stump-tracks": stump_tracks,
     "ball-catching": ball_catching,
+    "point-mass": point_mass,
 }
 
 

@@ -336,6 +336,7 @@ def check_specs(specs: Sequence[RunSpec], where: str = "") -> None:
 #: The sweep config's ``[train]`` table (RL kinds).
 TRAIN_SCHEMA: dict[str, Field] = {
     "eval_every": Field(int, ge=1, le=MAX_STEPS, help="env steps between evaluations"),
+    "algo": Field(str, choices=("sac", "ppo"), help="the student (default: the profile's)"),
     "n_envs": N_ENVS,
     "vec_env": Field(str, choices=("dummy", "subproc"), help="spalp.rl.vec.VEC_ENV_KINDS"),
     "config": Field(dict, help="training config sections"),

@@ -1,4 +1,5 @@
-"""RL run kinds for sweeps: ``"stump-tracks"`` and ``"ball-catching"`` call ``spalp.rl.train``.
+"""RL run kinds for sweeps: ``"stump-tracks"``, ``"ball-catching"`` and ``"point-mass"`` call
+``spalp.rl.train``.
 
 A run of an RL kind is a :class:`~spalp.experiments.runs.RunSpec` whose
 
@@ -8,7 +9,8 @@ A run of an RL kind is a :class:`~spalp.experiments.runs.RunSpec` whose
 - ``teacher`` is ``{"name", "options"}``: ``reward_bound`` goes to ``train(reward_bound=...)``,
   the other options to the config's ``[teacher.<name>]`` section,
 - ``options`` holds ``eval_every`` (env steps between test-set evaluations; default: a tenth of
-  the run), ``n_envs`` (default 1), ``vec_env`` (``"dummy"`` or ``"subproc"``) and ``config``
+  the run), ``algo`` (``"sac"`` or ``"ppo"``; default: the profile's), ``n_envs`` (default 1),
+  ``vec_env`` (``"dummy"`` or ``"subproc"``) and ``config``
   (the other sections of the training config: ``sac``, ``evaluation``, ``checkpoint``,
   ``logging``, ``teacher``; see :mod:`spalp.rl.config`).
 
@@ -37,9 +39,9 @@ if TYPE_CHECKING:
 __all__ = ["RL_KINDS", "RL_OPTION_KEYS", "check_rl_spec", "rl_summary", "run_rl", "train_kwargs"]
 
 #: The RL run kinds (training profile names).
-RL_KINDS = ("stump-tracks", "ball-catching")
+RL_KINDS = ("stump-tracks", "ball-catching", "point-mass")
 #: Allowed keys of ``RunSpec.options`` for RL kinds.
-RL_OPTION_KEYS = ("eval_every", "n_envs", "vec_env", "config")
+RL_OPTION_KEYS = ("eval_every", "algo", "n_envs", "vec_env", "config")
 #: Allowed keys of ``RunSpec.env`` for RL kinds (the training config's ``[env]`` section).
 RL_ENV_KEYS = ("max_episode_steps", "kwargs")
 #: Sub-directory of the run directory that the training writes.
@@ -72,6 +74,7 @@ def train_kwargs(spec: RunSpec, run_dir: str | Path, *, progress: bool = False) 
         "config": config,
         "vec_env": str(spec.options.get("vec_env", "dummy")),
         "progress": progress,
+        "algo": spec.options.get("algo"),
     }
 
 
@@ -94,6 +97,10 @@ def check_rl_spec(spec: RunSpec, *, validate_config: bool = True) -> None:
 
     for key in ("eval_every", "n_envs"):
         check_value(spec.options.get(key, 1), TRAIN_ARGS[key], key)
+    from spalp.rl.config import ALGOS
+
+    if spec.options.get("algo", ALGOS[0]) not in ALGOS:
+        raise ValueError(f"algo must be one of {ALGOS}, got {spec.options['algo']!r}")
     if spec.options.get("vec_env", "dummy") not in ("dummy", "subproc"):
         raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {spec.options['vec_env']!r}")
     config = spec.options.get("config", {})
@@ -113,7 +120,7 @@ def check_rl_spec(spec: RunSpec, *, validate_config: bool = True) -> None:
         profile = get_profile(spec.kind)  # ValueError naming the known profiles
         kwargs = train_kwargs(spec, ".")
         user = load_config(kwargs["config"])  # ValueError on unknown sections / keys
-        _check_teacher(profile, kwargs, resolve_config(profile.sac, user))
+        _check_teacher(profile, kwargs, resolve_config(profile.sac, user, profile.ppo))
 
 
 def _check_teacher(
@@ -159,4 +166,10 @@ def run_stump_tracks(spec: RunSpec, run_dir: Path, *, progress: bool = False) ->
 @register_run_kind("ball-catching", resumable=True)
 def run_ball_catching(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str, Any]:
     """SAC with a teacher on ball catching (profile ``ball-catching``, once registered)."""
+    return run_rl(spec, run_dir, progress=progress)
+
+
+@register_run_kind("point-mass", resumable=True)
+def run_point_mass(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str, Any]:
+    """PPO (or SAC) with a teacher on the contextual point mass (profile ``point-mass``)."""
     return run_rl(spec, run_dir, progress=progress)

@@ -23,7 +23,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from spalp.rl.config import TRAIN_ARGS
+from spalp.rl.config import ALGOS, TRAIN_ARGS
 from spalp.rl.sac import TORCH_THREADS
 from spalp.schema import OUT, flag_type
 
@@ -47,9 +47,10 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``train ENV --teacher T --steps N --eval-every E ...`` to argparse ``subparsers``."""
     p = subparsers.add_parser(
         "train",
-        help="train SAC with a curriculum teacher",
-        description="Train Stable-Baselines3 SAC on ENV with a curriculum teacher; evaluates on "
-        "the fixed test set every --eval-every steps and checkpoints after each evaluation.",
+        help="train SAC or PPO with a curriculum teacher",
+        description="Train a Stable-Baselines3 student (SAC, or PPO with --algo ppo) on ENV with "
+        "a curriculum teacher; evaluates on the fixed test set every --eval-every steps and "
+        "checkpoints after each evaluation.",
     )
     p.add_argument("env", help=f"training profile: {', '.join(_profiles())}")
     p.add_argument("--teacher", required=True, help=f"one of {', '.join(TEACHERS)}")
@@ -61,6 +62,10 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="SPALP's reward bound r_b in (-1, 0) (spalp only; default: the profile's, -0.1 "
         "for stump-tracks as in the SPALP paper)",
     )
+    p.add_argument(
+        "--algo", choices=ALGOS, default=None,
+        help="the student (default: the profile's, ppo for point-mass, sac otherwise)",
+    )  # fmt: skip
     p.add_argument("--steps", type=_arg("steps"), required=True, help="total env steps of the run")
     p.add_argument(
         "--eval-every", type=_arg("eval_every"), required=True,
@@ -138,6 +143,7 @@ def run_train(args: argparse.Namespace) -> int:
                 seed=args.seed,
                 out=args.out,
                 reward_bound=args.reward_bound,
+                algo=args.algo,
                 config=args.config,
                 resume=args.resume,
                 vec_env=args.vec_env,

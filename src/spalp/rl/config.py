@@ -1,6 +1,6 @@
 """The ``spalp train`` configuration: schema, defaults, file loading and validation.
 
-A config file (TOML, YAML or JSON, chosen by its suffix) has up to six sections, each optional;
+A config file (TOML, YAML or JSON, chosen by its suffix) has up to seven sections, each optional;
 unknown sections or keys, and bad values, are a ``ValueError`` naming the file, the key and what
 is allowed. Values are checked by the shared schema (:data:`SCHEMA`, built from
 :class:`spalp.schema.Field`): a bool is not a number, an integer key takes no float,
@@ -19,6 +19,21 @@ counts have maxima, strings are not booleans::
     net_arch = [400, 300]
     activation = "relu"   # relu | tanh | elu | leaky_relu
     device = "auto"
+
+    [ppo]                 # Stable-Baselines3 PPO settings (``--algo ppo``)
+    learning_rate = 2.5e-4
+    n_steps = 2048        # env steps per rollout (over all workers: n_steps * n_envs)
+    batch_size = 64       # minibatch size
+    n_epochs = 8
+    gamma = 0.95
+    gae_lambda = 0.99
+    clip_range = 0.2
+    ent_coef = 0.0
+    vf_coef = 1.0
+    max_grad_norm = "none"    # a float, or "none": no gradient-norm clipping
+    net_arch = [64, 64]
+    activation = "tanh"
+    device = "cpu"
 
     [teacher]             # constructor options of the teacher (see spalp.teachers)
     fit_rate = 250        # options here go to whichever teacher is trained ...
@@ -43,8 +58,10 @@ counts have maxima, strings are not booleans::
     [logging]
     tensorboard = true    # TensorBoard event files in RUN_DIR/tb (else SB3 CSV logs there)
 
-Defaults are in :data:`SAC_DEFAULTS` (the reference SAC settings for the walker) and
-:data:`DEFAULTS`; a :class:`~spalp.rl.profiles.TrainingProfile` may override them per env.
+Defaults are in :data:`SAC_DEFAULTS` (the reference SAC settings for the walker),
+:data:`PPO_DEFAULTS` (the point mass's reference PPO settings) and :data:`DEFAULTS`; a
+:class:`~spalp.rl.profiles.TrainingProfile` may override them per env. Both learners' sections are
+always resolved; the run's algorithm (``--algo``) decides which one is used.
 """
 
 from __future__ import annotations
@@ -66,7 +83,19 @@ from spalp.schema import (
 )
 from spalp.schema import load_config as read_config_file
 
-__all__ = ["DEFAULTS", "SAC_DEFAULTS", "SCHEMA", "TRAIN_ARGS", "load_config", "resolve_config"]
+__all__ = [
+    "ALGOS",
+    "DEFAULTS",
+    "PPO_DEFAULTS",
+    "SAC_DEFAULTS",
+    "SCHEMA",
+    "TRAIN_ARGS",
+    "load_config",
+    "resolve_config",
+]
+
+#: The students ``spalp train --algo`` trains (Stable-Baselines3 algorithms).
+ALGOS = ("sac", "ppo")
 
 #: SAC settings: the closest SB3 equivalents of the ALP-GMM paper's Spinning Up SAC
 #: (shared/reference/stump-tracks.md).
@@ -85,8 +114,30 @@ SAC_DEFAULTS: dict[str, Any] = {
     "device": "auto",
 }
 
+#: PPO settings: SB3 equivalents of SPDL's point-mass PPO2 (shared/reference/point-mass-spdl.md):
+#: 2048 steps per iteration, 8 epochs of 32 minibatches (64 transitions), GAE lambda 0.99,
+#: gamma 0.95, value-function coefficient 1, no value clipping, no entropy bonus, no
+#: gradient-norm clipping, [64, 64] tanh networks; learning rate and clip range are the old
+#: library's defaults.
+PPO_DEFAULTS: dict[str, Any] = {
+    "learning_rate": 2.5e-4,
+    "n_steps": 2048,
+    "batch_size": 64,
+    "n_epochs": 8,
+    "gamma": 0.95,
+    "gae_lambda": 0.99,
+    "clip_range": 0.2,
+    "ent_coef": 0.0,
+    "vf_coef": 1.0,
+    "max_grad_norm": "none",
+    "net_arch": [64, 64],
+    "activation": "tanh",
+    "device": "cpu",
+}
+
 DEFAULTS: dict[str, dict[str, Any]] = {
     "sac": SAC_DEFAULTS,
+    "ppo": PPO_DEFAULTS,
     "teacher": {},
     "env": {"max_episode_steps": None, "kwargs": {}},
     "evaluation": {
@@ -118,6 +169,21 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "learning_starts": Field(int, ge=0, le=MAX_STEPS),
         "train_freq": Field(int, ge=1, le=10**7, help="vec-env steps"),
         "gradient_steps": Field(int, ge=1, le=10**7, also=("auto",)),
+        "net_arch": Field(int, ge=1, le=10**5, many="list"),
+        "activation": Field(str, choices=ACTIVATIONS),
+        "device": Field(str, help="a torch device"),
+    },
+    "ppo": {
+        "learning_rate": Field(float, gt=0),
+        "n_steps": Field(int, ge=2, le=10**7, help="env steps per worker and rollout"),
+        "batch_size": Field(int, ge=2, le=10**7),
+        "n_epochs": Field(int, ge=1, le=10**4),
+        "gamma": Field(float, ge=0, le=1),
+        "gae_lambda": Field(float, ge=0, le=1),
+        "clip_range": Field(float, gt=0),
+        "ent_coef": Field(float, ge=0),
+        "vf_coef": Field(float, ge=0),
+        "max_grad_norm": Field(float, gt=0, also=("none",)),
         "net_arch": Field(int, ge=1, le=10**5, many="list"),
         "activation": Field(str, choices=ACTIVATIONS),
         "device": Field(str, help="a torch device"),
@@ -183,11 +249,15 @@ def validate_config(data: Mapping[str, Any], *, where: str = "config") -> None:
 
 
 def resolve_config(
-    profile_sac: Mapping[str, Any], user: Mapping[str, Any] | None = None
+    profile_sac: Mapping[str, Any],
+    user: Mapping[str, Any] | None = None,
+    profile_ppo: Mapping[str, Any] | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Defaults, then the profile's SAC overrides, then the user's config: a complete config."""
+    """Defaults, then the profile's SAC (and PPO) overrides, then the user's config: a complete
+    config."""
     cfg = copy.deepcopy(DEFAULTS)
     cfg["sac"].update(copy.deepcopy(dict(profile_sac)))
+    cfg["ppo"].update(copy.deepcopy(dict(profile_ppo or {})))
     for section, values in (user or {}).items():
         cfg[section].update(copy.deepcopy(dict(values)))
     validate_config(cfg, where="resolved config")

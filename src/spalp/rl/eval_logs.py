@@ -131,15 +131,23 @@ class RateLog(_CsvLog):
         Names of the test sets, in column order.
     prefix:
         Name of the rate columns.
+    return_name:
+        Name of the mean-return columns (``mean_discounted_return`` for the point mass).
     """
 
-    def __init__(self, path: str | os.PathLike[str], sets: list[str], prefix: str = "success_rate"):
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        sets: list[str],
+        prefix: str = "success_rate",
+        return_name: str = "mean_return",
+    ):
         if not sets:
             raise ValueError("RateLog needs at least one test set name")
         self.path = Path(path)
-        self.sets, self.prefix = list(sets), prefix
+        self.sets, self.prefix, self.return_name = list(sets), prefix, return_name
         self.columns = (
-            ["step"] + [f"{prefix}_{k}" for k in sets] + [f"mean_return_{k}" for k in sets]
+            ["step"] + [f"{prefix}_{k}" for k in sets] + [f"{return_name}_{k}" for k in sets]
         )
         if self.path.exists():
             self.rows()  # fail early on a file of another layout
@@ -149,7 +157,8 @@ class RateLog(_CsvLog):
 
     def append(self, step: int, result: SuccessEvaluation) -> None:
         """Add the row of ``result`` at training step ``step`` (rewrites the file atomically)."""
-        if list(result.results) != self.sets or result.prefix != self.prefix:
+        if (list(result.results) != self.sets or result.prefix != self.prefix
+                or result.return_name != self.return_name):  # fmt: skip
             raise ValueError(
                 f"evaluation has test sets {list(result.results)} (prefix {result.prefix!r}), "
                 f"the log expects {self.sets} (prefix {self.prefix!r})"
@@ -161,6 +170,7 @@ class RateLog(_CsvLog):
         """``row`` in words: ``catch rate (target) 25.0%, mean return 3.2; ...`` (per set)."""
         label = rate_label(self.prefix)
         return "; ".join(
-            rate_text(label, k, row[f"{self.prefix}_{k}"], row[f"mean_return_{k}"], None)
+            rate_text(label, k, row[f"{self.prefix}_{k}"], row[f"{self.return_name}_{k}"], None,
+                      self.return_name)
             for k in self.sets
         )

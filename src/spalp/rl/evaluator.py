@@ -21,11 +21,12 @@ from spalp.rl.environment import env_kwargs, make_env
 from spalp.rl.eval_logs import EvaluationLog, RateLog
 from spalp.rl.metrics import EvaluationResult, SuccessEvaluation
 from spalp.rl.profiles import TrainingProfile
-from spalp.rl.rollouts import Predict, evaluate_tasks, sac_predictor
+from spalp.rl.rollouts import Predict, evaluate_tasks
+from spalp.rl.students import predictor
 from spalp.rl.test_sets import first_tasks
 
 if TYPE_CHECKING:
-    from stable_baselines3 import SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 __all__ = ["Evaluator"]
 
@@ -48,7 +49,7 @@ def _mastery_set(profile: TrainingProfile, ev: dict[str, Any]) -> str:
 
 
 class Evaluator:
-    """``evaluator(model)`` evaluates an SB3 SAC model; ``evaluator.log(path)`` opens its CSV.
+    """``evaluator(model)`` evaluates an SB3 model (SAC or PPO); ``log(path)`` opens its CSV.
 
     Parameters
     ----------
@@ -91,10 +92,10 @@ class Evaluator:
             "sets": {name: tasks.tolist() for name, tasks in self.sets.items()},
         })  # fmt: skip
 
-    def predictor(self, model: SAC) -> Predict:
+    def predictor(self, model: BaseAlgorithm) -> Predict:
         """The policy of ``model`` as ``predict(obs) -> actions`` (fresh noise generator)."""
         rng = None if self.deterministic else np.random.default_rng(self.seed)
-        return sac_predictor(model, deterministic=self.deterministic, rng=rng)
+        return predictor(model, deterministic=self.deterministic, rng=rng)
 
     def run_set(self, predict: Predict, name: str) -> EvaluationResult:
         """One episode per task of test set ``name``."""
@@ -108,18 +109,24 @@ class Evaluator:
             batch=_BATCH[self.profile.metric],
             progress=self.progress,
             desc=desc,
+            discount=self.profile.return_discount,
         )
 
-    def __call__(self, model: SAC) -> EvaluationResult | SuccessEvaluation:
+    def __call__(self, model: BaseAlgorithm) -> EvaluationResult | SuccessEvaluation:
         """Evaluate ``model`` on every test set."""
         predict = self.predictor(model)  # one noise stream over all sets, in order
         if self.profile.metric == "mastery":
             return self.run_set(predict, "test")
         results = {name: self.run_set(predict, name) for name in self.sets}
-        return SuccessEvaluation(results, prefix=self.profile.rate_name)
+        return SuccessEvaluation(
+            results, prefix=self.profile.rate_name, return_name=self.profile.return_name
+        )
 
     def log(self, path: str | os.PathLike[str]) -> EvaluationLog | RateLog:
         """The CSV log of this evaluation's results at ``path``."""
         if self.profile.metric == "mastery":
             return EvaluationLog(path, len(self.sets["test"]))
-        return RateLog(path, list(self.sets), prefix=self.profile.rate_name)
+        return RateLog(
+            path, list(self.sets), prefix=self.profile.rate_name,
+            return_name=self.profile.return_name,
+        )  # fmt: skip

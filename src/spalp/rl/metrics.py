@@ -38,11 +38,18 @@ def mastery_text(percent: float, mean_return: float, counts: tuple[int, int] | N
 
 
 def rate_text(
-    label: str, name: str, rate: float, mean_return: float, counts: tuple[int, int] | None
+    label: str,
+    name: str,
+    rate: float,
+    mean_return: float,
+    counts: tuple[int, int] | None,
+    return_name: str = "mean_return",
 ) -> str:
-    """``"catch rate (target) 25.0% (1/4 episodes), mean return 3.2"`` (rate in percent)."""
+    """``"catch rate (target) 25.0% (1/4 episodes), mean return 3.2"`` (rate in percent;
+    ``return_name`` in words: ``mean discounted return`` for discounted returns)."""
     of = "" if counts is None else f" ({counts[0]}/{counts[1]} episodes)"
-    return f"{label} ({name}) {rate:.1f}%{of}, mean return {mean_return:.1f}"
+    words = return_name.replace("_", " ")
+    return f"{label} ({name}) {rate:.1f}%{of}, {words} {mean_return:.1f}"
 
 
 @dataclass(frozen=True)
@@ -90,11 +97,14 @@ class SuccessEvaluation:
 
     ``results`` maps each test set's name to its :class:`EvaluationResult` (with ``successes``);
     ``prefix`` names the rate columns (``catch_rate`` -> ``catch_rate_target``, ...) and, in
-    words, the rate in texts (``catch rate (target) 25.0%``). The first set is the main one.
+    words, the rate in texts (``catch rate (target) 25.0%``); ``return_name`` the mean-return
+    columns (``mean_return``, or ``mean_discounted_return`` for discounted returns). The first
+    set is the main one.
     """
 
     results: dict[str, EvaluationResult]
     prefix: str = "success_rate"
+    return_name: str = "mean_return"
 
     def __post_init__(self) -> None:
         if not self.results:
@@ -123,8 +133,8 @@ class SuccessEvaluation:
         return {f"{self.prefix}_{k}": r.success_rate for k, r in self.results.items()}
 
     def scalars(self) -> dict[str, float]:
-        """Logged values: the rates, then ``mean_return_<name>``."""
-        means = {f"mean_return_{k}": mean_or_nan(r.returns) for k, r in self.results.items()}
+        """Logged values: the rates, then ``<return_name>_<name>``."""
+        means = {f"{self.return_name}_{k}": mean_or_nan(r.returns) for k, r in self.results.items()}
         return {**self.rates(), **means}
 
     def headline(self) -> str:
@@ -135,9 +145,10 @@ class SuccessEvaluation:
     def summary(self) -> str:
         """One line per set, joined by ``"; "``: rate, successes / episodes, mean return."""
         return "; ".join(
-            rate_text(self.label, k, r.success_rate, mean_or_nan(r.returns), _successes(r))
+            rate_text(self.label, k, r.success_rate, mean_or_nan(r.returns), _successes(r),
+                      self.return_name)
             for k, r in self.results.items()
-        )
+        )  # fmt: skip
 
 
 def _successes(result: EvaluationResult) -> tuple[int, int]:

@@ -54,12 +54,13 @@ def warn_futile_settings(
     steps: int,
     start: int,
     n_envs: int,
-    learning_starts: int,
+    learning_starts: int | None,
     max_episode_steps: int | None,
     teacher: Teacher,
 ) -> None:
-    """``warnings.warn`` each futile setting of a session from env step ``start`` to ``steps``."""
-    if steps <= learning_starts:
+    """``warnings.warn`` each futile setting of a session from env step ``start`` to ``steps``
+    (``learning_starts``: SAC's warm-up, ``None`` for a student without one)."""
+    if learning_starts is not None and steps <= learning_starts:
         warnings.warn(
             f"SAC takes gradient steps only after learning_starts = {learning_starts} env steps "
             f"([sac] learning_starts), and this run has steps = {steps} (--steps): no gradient "

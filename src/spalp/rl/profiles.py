@@ -12,7 +12,11 @@ Two metrics exist:
 - ``"success"`` (ball catching): the percentage of episodes ending with ``info["is_success"]``,
   over each file of ``test_sets`` (``{name: file}``), logged as ``<rate_name>_<name>``.
 
-Profiles: ``stump-tracks`` and ``ball-catching``.
+Returns: teachers get each episode's return, and evaluations report the mean return, discounted by
+the profile's ``return_discount`` (1 for the walker and ball catching; 0.95 for the point mass,
+whose reference measures and teaches with discounted returns, ``gamma = 0.95``).
+
+Profiles: ``stump-tracks``, ``ball-catching`` and ``point-mass``.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from spalp.tasks import TaskSpace
 
 __all__ = [
     "BALL_CATCHING_RETURN_RANGE",
+    "POINT_MASS_TASK_SPACE",
     "PROFILES",
     "TrainingProfile",
     "get_profile",
@@ -77,6 +82,12 @@ class TrainingProfile:
     deterministic_eval:
         Evaluate with the mean action (True) or sample actions from the policy (False); the config's
         ``[evaluation] deterministic`` overrides it.
+    algo:
+        The default learner, ``"sac"`` or ``"ppo"`` (``spalp train --algo`` overrides it).
+    ppo:
+        PPO settings overriding :data:`spalp.rl.config.PPO_DEFAULTS` for this env.
+    return_discount:
+        ``gamma`` of the returns the teacher gets and the evaluation reports (1: undiscounted).
     hold_position_init:
         Zero the actor's mean output layer after building SAC, so that the initial policy's mean
         action is exactly 0 for every observation (:func:`spalp.rl.sac.init_hold_position`). For
@@ -98,8 +109,26 @@ class TrainingProfile:
     rate_name: str = "success_rate"
     deterministic_eval: bool = True
     hold_position_init: bool = False
+    algo: str = "sac"
+    ppo: Mapping[str, Any] = field(default_factory=dict)
+    return_discount: float = 1.0
+
+    @property
+    def return_name(self) -> str:
+        """The name of the evaluation's mean-return columns: ``mean_return`` or
+        ``mean_discounted_return`` (``return_discount < 1``)."""
+        return "mean_return" if self.return_discount == 1 else "mean_discounted_return"
 
     def __post_init__(self) -> None:
+        if self.algo not in ("sac", "ppo"):
+            raise ValueError(
+                f"profile {self.name!r}: algo must be 'sac' or 'ppo', got {self.algo!r}"
+            )
+        if not 0 < float(self.return_discount) <= 1:
+            raise ValueError(
+                f"profile {self.name!r}: return_discount must be in (0, 1], got "
+                f"{self.return_discount!r}"
+            )
         lo, hi = self.reward_range
         if not float(lo) < float(hi):
             raise ValueError(f"profile {self.name!r}: reward_range needs low < high, got {lo, hi}")
@@ -120,6 +149,7 @@ class TrainingProfile:
             )
         object.__setattr__(self, "test_sets", MappingProxyType(dict(self.test_sets)))
         object.__setattr__(self, "sac", MappingProxyType(dict(self.sac)))
+        object.__setattr__(self, "ppo", MappingProxyType(dict(self.ppo)))
         object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
         object.__setattr__(
             self,
@@ -215,5 +245,69 @@ register_profile(
         rate_name="catch_rate",
         deterministic_eval=False,  # the original measured the stochastic policy
         hold_position_init=True,
+    )
+)
+
+
+#: The point mass's context bounds (``spalp.envs.point_mass.TASK_SPACE``, repeated here so that
+#: listing the profiles does not import Gymnasium; a test checks that both agree) and the
+#: distributions SPDL moves between: target mu(c) and its initial one (means, standard deviations).
+POINT_MASS_TASK_SPACE = TaskSpace(
+    [-4.0, 0.5, 0.0], [4.0, 8.0, 4.0], names=("gate_position", "gate_width", "friction")
+)
+_POINT_MASS_SPDL = {
+    "target_mean": [2.5, 0.5, 0.0],
+    "target_std": [4e-3, 3.75e-3, 2e-3],
+    "init_mean": [0.0, 4.25, 2.0],
+    "init_std": [2.0, 1.875, 1.0],
+    "std_lower_bound": [0.2, 0.1875, 0.1],
+    # The reference's PPO runs: SPDL with alpha (zeta 1.6, alpha offset 10, offset 5, KL 0.05).
+    "variant": "spdl",
+    "zeta": 1.6,
+    "alpha_offset": 10,
+    "offset": 5,
+    "max_kl": 0.05,
+    "kl_threshold": 8000.0,
+}
+#: The reference's ALP-GMM settings for PPO on the 3-D point mass.
+_POINT_MASS_ALP = {"random_ratio": 0.3, "fit_rate": 100, "max_history": 500}
+
+register_profile(
+    TrainingProfile(
+        name="point-mass",
+        env_id="spalp/PointMass-v0",
+        task_space=POINT_MASS_TASK_SPACE,
+        # Discounted returns (gamma 0.95, 100 steps of reward <= 1) lie in [0, 20).
+        reward_range=(0.0, 20.0),
+        algo="ppo",
+        # The SAC option: the reference's point-mass SAC settings.
+        sac={
+            "learning_rate": 3e-4,
+            "buffer_size": 10_000,
+            "learning_starts": 500,
+            "batch_size": 64,
+            "train_freq": 5,
+            "gradient_steps": 1,
+            "gamma": 0.95,
+            "ent_coef": "auto",
+            "net_arch": [64, 64],
+            "activation": "tanh",
+        },
+        teacher_options={
+            "alp-gmm": _POINT_MASS_ALP,
+            # SPALP: the ALP-GMM settings and one bound fixed in advance, the SPALP paper's RL
+            # value (walker and ball catching), never tuned here.
+            "spalp": {**_POINT_MASS_ALP, "reward_bound": -0.1},
+            "spdl": _POINT_MASS_SPDL,
+        },
+        source="Klink et al.'s contextual point mass (shared/reference/point-mass-spdl.md)",
+        metric="success",
+        test_sets={
+            "target": "point_mass_target_test_set.json",
+            "uniform": "point_mass_uniform_test_set.json",
+        },
+        rate_name="success_rate",
+        deterministic_eval=False,  # the reference evaluates the stochastic policy
+        return_discount=0.95,
     )
 )

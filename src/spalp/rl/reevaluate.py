@@ -23,7 +23,7 @@ def _evaluator(
 ) -> Evaluator:
     """The evaluation of a run (its ``run.json``); ``n_tasks`` overrides its ``[evaluation]``."""
     profile = get_profile(stored["env"])
-    cfg = resolve_config(profile.sac, stored["config"])
+    cfg = resolve_config(profile.sac, stored["config"], profile.ppo)
     if n_tasks is not None:
         cfg["evaluation"]["n_tasks"] = n_tasks
     return Evaluator(profile, cfg, progress=progress)
@@ -38,9 +38,8 @@ def evaluate_run(
     ``n_tasks`` overrides the run's ``[evaluation] n_tasks`` (per test set); ``progress`` shows
     each test set's finished episodes.
     """
-    from stable_baselines3 import SAC
-
     from spalp.rl.callbacks import latest_checkpoint
+    from spalp.rl.students import get_student
 
     run_dir = Path(run_dir)
     stored = read_run_file(run_dir)
@@ -50,7 +49,8 @@ def evaluate_run(
     n_tasks = check_value(n_tasks, TRAIN_ARGS["n_tasks"], "n_tasks")
     evaluator = _evaluator(stored, n_tasks, progress)
     log = evaluator.log(run_dir / REEVAL_FILE)
-    model = SAC.load(checkpoint["model"], device="cpu")
+    model_class = get_student(stored.get("algo", "sac")).model_class()
+    model = model_class.load(checkpoint["model"], device="cpu")
     result = evaluator(model)
     log.append(int(checkpoint["step"]), result)
     return int(checkpoint["step"]), result

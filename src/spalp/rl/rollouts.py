@@ -64,6 +64,7 @@ def evaluate_tasks(
     batch: int = 50,
     progress: bool = False,
     desc: str = "evaluating",
+    discount: float = 1.0,
 ) -> EvaluationResult:
     """Run one episode per task with actions ``predict(obs)``; returns, mastery and success flags.
 
@@ -85,6 +86,8 @@ def evaluate_tasks(
         single policy forward pass for the whole batch instead of one per env step).
     progress, desc:
         Show finished episodes (``desc: 12/50 tasks``, see :class:`TaskProgress`).
+    discount:
+        Returns are ``sum_t discount**t * r_t`` (1: the plain sum of rewards).
     """
     tasks = np.asarray(tasks, dtype=np.float64)
     batch = check_int("batch", batch)
@@ -96,7 +99,7 @@ def evaluate_tasks(
     try:
         for first in range(0, len(tasks), max(1, len(envs))):
             idx = list(range(first, min(first + len(envs), len(tasks))))
-            episodes = _Episodes(envs, idx, returns, successes, bar)
+            episodes = _Episodes(envs, idx, returns, successes, bar, discount)
             reported |= episodes.run(predict, tasks, seed)
     finally:
         bar.close()
@@ -122,10 +125,13 @@ class _Episodes:
         returns: np.ndarray,
         successes: np.ndarray,
         bar: TaskProgress,
+        discount: float = 1.0,
     ):
         self.envs, self.idx, self.returns, self.successes, self.bar = (
             envs, idx, returns, successes, bar,
         )  # fmt: skip
+        self.discount = float(discount)
+        self.weights = np.ones(len(idx))  # discount**t of each episode's next reward
 
     def run(self, predict: Predict, tasks: np.ndarray, seed: int) -> bool:
         """Reset, then step until every episode ended; whether any reported ``is_success``."""
@@ -143,7 +149,8 @@ class _Episodes:
             still = []
             for action, j in zip(actions, active, strict=True):
                 o, reward, terminated, truncated, info = self.envs[j].step(action)
-                self.returns[self.idx[j]] += float(reward)
+                self.returns[self.idx[j]] += self.weights[j] * float(reward)
+                self.weights[j] *= self.discount
                 obs[j] = o
                 if not (terminated or truncated):
                     still.append(j)

@@ -20,7 +20,9 @@ from spalp.rl.run_files import CKPT_DIR, RUN_FILE
 __all__ = ["FIXED_ON_RESUME", "RunPlan", "plan_run"]
 
 #: Settings that must not change when a run is resumed.
-FIXED_ON_RESUME = ("env", "teacher", "n_envs", "seed", "reward_bound", "config")
+FIXED_ON_RESUME = ("env", "algo", "teacher", "n_envs", "seed", "reward_bound", "config")
+#: What a stored run.json without the key means (runs written before the key existed).
+_STORED_DEFAULTS = {"algo": "sac"}
 
 Config = str | os.PathLike[str] | dict[str, Any] | None
 
@@ -60,6 +62,7 @@ def plan_run(
     reward_bound: float | None,
     config: Config,
     resume: bool,
+    algo: str = "sac",
 ) -> RunPlan:
     """Check the session against ``run_dir`` (``ValueError`` if refused) and resolve its config."""
     from spalp.rl.callbacks import latest_checkpoint
@@ -67,6 +70,7 @@ def plan_run(
     user_cfg = load_config(config)
     settings = {
         "env": profile.name,
+        "algo": algo,
         "teacher": teacher_key,
         "n_envs": n_envs,
         "seed": seed,
@@ -88,7 +92,8 @@ def plan_run(
             f"{run_dir} already holds a run; pass resume=True (--resume) to continue it, or "
             "choose another output directory"
         )
-    return RunPlan(settings, resolve_config(profile.sac, settings["config"]), checkpoint)
+    cfg = resolve_config(profile.sac, settings["config"], profile.ppo)
+    return RunPlan(settings, cfg, checkpoint)
 
 
 def _check_resumable(run_dir: Path, settings: dict[str, Any], *, keep_config: bool) -> None:
@@ -100,8 +105,9 @@ def _check_resumable(run_dir: Path, settings: dict[str, Any], *, keep_config: bo
     if keep_config:
         settings["config"] = stored["config"]
     for key in FIXED_ON_RESUME:
-        if stored.get(key) != settings[key]:
+        before = stored.get(key, _STORED_DEFAULTS.get(key))
+        if before != settings[key]:
             raise ValueError(
                 f"cannot resume {run_dir} with {key} = {settings[key]!r}: the run was started "
-                f"with {stored.get(key)!r}"
+                f"with {before!r}"
             )

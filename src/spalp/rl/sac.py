@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "TORCH_THREADS",
+    "activation_fn",
     "init_hold_position",
     "load_model",
     "new_model",
@@ -47,17 +48,22 @@ def using_torch_threads(n: int) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
-def sac_kwargs(cfg: dict[str, Any], n_envs: int) -> dict[str, Any]:
-    """``SAC(...)`` keyword arguments from the resolved config's ``[sac]`` section."""
+def activation_fn(name: str) -> Any:
+    """The torch module class of an activation name of the config (``"relu"`` -> ``nn.ReLU``)."""
     import torch
 
-    sac = cfg["sac"]
     activations = {
         "relu": torch.nn.ReLU,
         "tanh": torch.nn.Tanh,
         "elu": torch.nn.ELU,
         "leaky_relu": torch.nn.LeakyReLU,
     }
+    return activations[name]
+
+
+def sac_kwargs(cfg: dict[str, Any], n_envs: int) -> dict[str, Any]:
+    """``SAC(...)`` keyword arguments from the resolved config's ``[sac]`` section."""
+    sac = cfg["sac"]
     # "auto": n_envs gradient steps per train_freq vec steps (train_freq * n_envs transitions),
     # i.e. one gradient step per 10 transitions with the default train_freq = 10.
     grad = n_envs if sac["gradient_steps"] == "auto" else sac["gradient_steps"]
@@ -73,7 +79,7 @@ def sac_kwargs(cfg: dict[str, Any], n_envs: int) -> dict[str, Any]:
         "gradient_steps": grad,
         "policy_kwargs": {
             "net_arch": list(sac["net_arch"]),
-            "activation_fn": activations[sac["activation"]],
+            "activation_fn": activation_fn(sac["activation"]),
         },
     }
 

@@ -21,6 +21,14 @@ Ball catching has two sets of 200 contexts each:
   seed :data:`BALL_CATCHING_TARGET_SEED` (clipped Gaussian, rows ``(phi, r, d)``);
 - ``ball_catching_uniform_test_set.json``: uniform over the context box (the SPALP paper's
   "random tasks"), ``draw_test_set(TASK_SPACE, 200, BALL_CATCHING_UNIFORM_SEED)``.
+
+The point mass has two sets of 50 contexts each (gate position, gate width, friction):
+
+- ``point_mass_target_test_set.json``: drawn from the target distribution mu(c) (a narrow gate
+  at x = 2.5) by ``spalp.envs.point_mass.sample_target_context(numpy.random.default_rng(seed),
+  50)`` with seed :data:`POINT_MASS_TARGET_SEED` (SPDL's evaluation: 50 contexts from mu);
+- ``point_mass_uniform_test_set.json``: uniform over the context box,
+  ``draw_test_set(TASK_SPACE, 50, POINT_MASS_UNIFORM_SEED)``.
 """
 
 from __future__ import annotations
@@ -36,6 +44,8 @@ from spalp.tasks import TaskSpace
 __all__ = [
     "BALL_CATCHING_TARGET_SEED",
     "BALL_CATCHING_UNIFORM_SEED",
+    "POINT_MASS_TARGET_SEED",
+    "POINT_MASS_UNIFORM_SEED",
     "STUMP_TRACKS_ORIGINAL_SEED",
     "STUMP_TRACKS_SEED",
     "draw_original_stump_tracks",
@@ -51,6 +61,9 @@ STUMP_TRACKS_ORIGINAL_SEED = 4222
 #: Seeds of the ball-catching test sets (200 contexts from mu(c); 200 uniform contexts).
 BALL_CATCHING_TARGET_SEED = 20_200_001
 BALL_CATCHING_UNIFORM_SEED = 20_200_002
+#: Seeds of the point-mass test sets (50 contexts from mu(c); 50 uniform contexts).
+POINT_MASS_TARGET_SEED = 20_200_101
+POINT_MASS_UNIFORM_SEED = 20_200_102
 
 
 def draw_test_set(space: TaskSpace, n: int, seed: int) -> np.ndarray:

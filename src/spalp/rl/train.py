@@ -1,4 +1,4 @@
-"""Curriculum training of Stable-Baselines3 SAC, resuming, and re-evaluation of a run.
+"""Curriculum training of a Stable-Baselines3 student (SAC or PPO), resuming, re-evaluation.
 
 A run directory (see :mod:`spalp.rl.run_files`) holds::
 
@@ -20,7 +20,8 @@ A session's steps: check the arguments, lock the run directory (:func:`spalp.rl.
 run_lock`), plan it (settings and the resume check, :func:`spalp.rl.run_plan.plan_run`), build
 or restore the teacher (:mod:`spalp.rl.teachers`), warn about futile settings
 (:mod:`spalp.rl.preflight`), write ``run.json``, build or load the model (:mod:`spalp.rl.sac`),
-set up the callbacks and learn.
+set up the callbacks and learn. The student is the profile's ``algo`` unless ``algo=`` names
+another (:mod:`spalp.rl.students`).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ from spalp.schema import check_value
 from spalp.teachers import Teacher
 
 if TYPE_CHECKING:
-    from stable_baselines3 import SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.callbacks import CallbackList
 
     from spalp.rl.vec import CurriculumVecEnv
@@ -91,6 +92,7 @@ class _Session:
     progress: bool
     start_method: str | None
     torch_threads: int
+    algo: str
 
 
 def train(
@@ -109,8 +111,9 @@ def train(
     progress: bool = True,
     start_method: str | None = None,
     torch_threads: int = 1,
+    algo: str | None = None,
 ) -> Path:
-    """Train SAC with a curriculum teacher; returns the run directory.
+    """Train a student (SAC or PPO) with a curriculum teacher; returns the run directory.
 
     Parameters
     ----------
@@ -146,18 +149,22 @@ def train(
         Torch intra-op threads while training (``torch.set_num_threads``; the previous count is
         restored afterwards). Default 1: the networks are small, and with torch's default of one
         thread per core SB3 SAC ran 5-13x slower on 2 cores (see :mod:`spalp.rl.sac`).
+    algo:
+        The student, ``"sac"`` or ``"ppo"`` (``None``: the profile's; ``"ppo"`` for the point
+        mass, ``"sac"`` otherwise). Fixed for the run: a resumed run keeps its algorithm.
 
     Warns (:class:`~spalp.rl.preflight.TrainingSetupWarning`) before training when ``steps``
     cannot pass SAC's ``learning_starts`` or may not reach the teacher's first fit.
     """
     from spalp.teachers import get_class
 
+    profile = get_profile(env_id)
     session = _check_session(
+        algo=profile.algo if algo is None else algo,
         steps=steps, eval_every=eval_every, n_envs=n_envs, seed=seed, reward_bound=reward_bound,
         config=config, resume=resume, vec_env=vec_env, progress=progress,
         start_method=start_method, torch_threads=torch_threads,
     )  # fmt: skip
-    profile = get_profile(env_id)
     teacher_key = get_class(teacher_name).name  # canonical name; ValueError if unknown
     run_dir = Path(out)
     with run_lock(run_dir, resume=resume), using_torch_threads(session.torch_threads):
@@ -166,8 +173,10 @@ def train(
 
 def _check_session(**kwargs: Any) -> _Session:
     """Validate :func:`train`'s arguments with the shared schema (``ValueError`` naming the key)."""
+    from spalp.rl.students import get_student
     from spalp.rl.vec import VEC_ENV_KINDS
 
+    get_student(kwargs["algo"])  # ValueError naming the students
     for key in ("steps", "eval_every", "n_envs", "seed"):
         kwargs[key] = check_value(kwargs[key], TRAIN_ARGS[key], key)
     kwargs["torch_threads"] = check_value(kwargs["torch_threads"], TORCH_THREADS, "torch_threads")
@@ -183,16 +192,18 @@ def _train_locked(
     s = session
     plan = plan_run(
         profile, teacher_key, run_dir, steps=s.steps, n_envs=s.n_envs, seed=s.seed,
-        reward_bound=s.reward_bound, config=s.config, resume=s.resume,
+        reward_bound=s.reward_bound, config=s.config, resume=s.resume, algo=s.algo,
     )  # fmt: skip
+    _check_student_config(s.algo, plan.cfg)
     options = teacher_options(profile, teacher_key, s.reward_bound, plan.cfg)
     evaluator = Evaluator(profile, plan.cfg, progress=s.progress)
     max_episode_steps = check_env(profile, plan.cfg)
     # Build the teacher before writing anything, so that bad options leave no half-made run.
     teacher = start_teacher(profile, teacher_key, options, s.seed, plan.checkpoint)
+    learning_starts = plan.cfg["sac"]["learning_starts"] if s.algo == "sac" else None
     warn_futile_settings(
         steps=s.steps, start=plan.start, n_envs=s.n_envs, teacher=teacher,
-        learning_starts=plan.cfg["sac"]["learning_starts"], max_episode_steps=max_episode_steps,
+        learning_starts=learning_starts, max_episode_steps=max_episode_steps,
     )  # fmt: skip
     _write_run_file(run_dir, profile, plan, options, s)
     evaluator.write_record(run_dir)
@@ -200,6 +211,16 @@ def _train_locked(
     _learn(profile, run_dir, plan, teacher, evaluator, log, s)
     _write_summary(run_dir, profile, teacher_key, options, s)
     return run_dir
+
+
+def _check_student_config(algo: str, cfg: dict[str, Any]) -> None:
+    """``ValueError`` for settings the run's student cannot honour."""
+    from spalp.rl.students import get_student
+
+    if cfg["checkpoint"]["save_replay_buffer"] and not get_student(algo).off_policy:
+        raise ValueError(
+            f"[checkpoint] save_replay_buffer = true, but the {algo} student has no replay buffer"
+        )
 
 
 def _write_summary(
@@ -210,7 +231,8 @@ def _write_summary(
     label = teacher_label(teacher_key, options)
     write_json(run_dir / SUMMARY, {
         **evaluation_metrics(run_dir), "kind": profile.name, "teacher": teacher_key,
-        "seed": s.seed, "episodes": s.steps, "labels": {"env": profile.name, "teacher": label},
+        "seed": s.seed, "episodes": s.steps, "algo": s.algo,
+        "labels": {"env": profile.name, "teacher": label},
     })  # fmt: skip
 
 
@@ -261,6 +283,7 @@ def _learn(
         # A resumed run must not replay the env randomness of the run's beginning.
         seed=s.seed + plan.start,
         env_kwargs=env_kwargs(plan.cfg, profile, evaluation=False), start_method=s.start_method,
+        discount=profile.return_discount,
     )  # fmt: skip
     try:
         model, start = _student(profile, run_dir, plan, venv, log, s)
@@ -283,18 +306,20 @@ def _student(
     venv: CurriculumVecEnv,
     log: EvaluationLog | RateLog,
     s: _Session,
-) -> tuple[SAC, int]:
-    """The SAC model (new, or the checkpoint's) and its env steps done; later rows dropped."""
-    from spalp.rl.sac import load_model, new_model, set_run_logger
+) -> tuple[BaseAlgorithm, int]:
+    """The student (new, or the checkpoint's) and its env steps done; later rows dropped."""
+    from spalp.rl.sac import set_run_logger
+    from spalp.rl.students import get_student
 
+    student = get_student(s.algo)
     if plan.checkpoint is not None:
         venv.load_state_dict(plan.checkpoint["curriculum"])
-        model = load_model(plan.checkpoint, venv, plan.cfg)
+        model = student.load(plan.checkpoint, venv, plan.cfg)
         start = int(model.num_timesteps)
         log.truncate_after(plan.start)
     else:
         hold = profile.hold_position_init
-        model = new_model(venv, plan.cfg, s.n_envs, s.seed, hold_position=hold)
+        model = student.new(venv, plan.cfg, s.n_envs, s.seed, hold_position=hold)
         start = 0
         log.truncate_after(-1)  # a fresh run (or one killed before its first checkpoint)
     set_run_logger(model, run_dir, plan.cfg, start)

@@ -197,6 +197,7 @@ def make_curriculum_vec_env(
     env_kwargs: dict[str, Any] | None = None,
     start_method: str | None = None,
     monitor: bool = True,
+    discount: float = 1.0,
 ) -> CurriculumVecEnv:
     """Build ``n_envs`` task-settable envs in an SB3 vec env sharing ``teacher``.
 
@@ -216,6 +217,9 @@ def make_curriculum_vec_env(
         Multiprocessing start method of ``SubprocVecEnv`` (``None``: SB3's default).
     monitor:
         Wrap each worker in SB3's ``Monitor`` (episode returns in SB3's ``rollout/`` logs).
+    discount:
+        ``gamma`` of the episode returns the teacher gets (1: undiscounted; see
+        :class:`~spalp.rl.wrappers.TaskQueueWrapper`).
     """
     if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
@@ -223,7 +227,8 @@ def make_curriculum_vec_env(
         raise ValueError(f"vec_env must be one of {VEC_ENV_KINDS}, got {vec_env!r}")
     if not (isinstance(env, str) or callable(env)):
         raise TypeError(f"env must be a Gymnasium id or a factory, got {env!r}")
-    fns = [_EnvFactory(env, env_kwargs or {}, teacher.task_space, monitor) for _ in range(n_envs)]
+    fns = [_EnvFactory(env, env_kwargs or {}, teacher.task_space, monitor, discount)
+           for _ in range(n_envs)]  # fmt: skip
     if vec_env == "dummy":
         venv: VecEnv = DummyVecEnv(fns)  # type: ignore[arg-type]
     else:
@@ -237,12 +242,20 @@ class _EnvFactory:
     """Picklable env factory for SubprocVecEnv workers."""
 
     def __init__(
-        self, env: str | Callable[[], gym.Env], kwargs: dict[str, Any], space: Any, monitor: bool
+        self,
+        env: str | Callable[[], gym.Env],
+        kwargs: dict[str, Any],
+        space: Any,
+        monitor: bool,
+        discount: float = 1.0,
     ):
         self.env, self.kwargs, self.space, self.monitor = env, kwargs, space, monitor
+        self.discount = discount
 
     def __call__(self) -> gym.Env:
-        wrapped: gym.Env = TaskQueueWrapper(build_env(self.env, self.kwargs), task_space=self.space)
+        wrapped: gym.Env = TaskQueueWrapper(
+            build_env(self.env, self.kwargs), task_space=self.space, discount=self.discount
+        )
         if self.monitor:
             from stable_baselines3.common.monitor import Monitor
 

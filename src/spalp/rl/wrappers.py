@@ -122,7 +122,8 @@ class TaskQueueWrapper(gym.Wrapper):
     raises ``RuntimeError`` (the central teacher's bookkeeping would be wrong otherwise).
 
     On the terminal step of an episode, ``info["episode_return"]`` carries the episode's return
-    (float64 sum of rewards, unaffected by the float32 reward buffers of SB3's vec envs).
+    (float64 sum of rewards, unaffected by the float32 reward buffers of SB3's vec envs;
+    ``sum_t discount**t * r_t`` with a ``discount`` below 1).
 
     Vector envs that send the same call to every worker (Gymnasium's ``AsyncVectorEnv.call``)
     deliver per-worker tasks through :meth:`queue_tasks`: a ``{worker_index: task}`` mapping of
@@ -138,12 +139,22 @@ class TaskQueueWrapper(gym.Wrapper):
         This worker's index in its vector env (``0 <= worker_index < n_envs``), needed by
         :meth:`queue_tasks`; ``None`` (the default) for a worker that is only fed by
         :meth:`queue_task`.
+    discount:
+        ``gamma`` of the reported return, in (0, 1] (default 1: the undiscounted sum).
     """
 
     def __init__(
-        self, env: gym.Env, task_space: TaskSpace | None = None, worker_index: int | None = None
+        self,
+        env: gym.Env,
+        task_space: TaskSpace | None = None,
+        worker_index: int | None = None,
+        discount: float = 1.0,
     ):
         super().__init__(env)
+        if isinstance(discount, bool) or not 0 < float(discount) <= 1:
+            raise ValueError(f"discount must be a number in (0, 1], got {discount!r}")
+        self.discount = float(discount)
+        self._weight = 1.0  # discount**t of the episode's next reward
         if worker_index is not None and (
             isinstance(worker_index, bool) or int(worker_index) != worker_index or worker_index < 0
         ):
@@ -210,12 +221,13 @@ class TaskQueueWrapper(gym.Wrapper):
         options["task"] = task
         obs, info = self.env.reset(seed=seed, options=options)
         self.task_ = check_task_echo(info, task, where="reset")
-        self.episode_return_ = 0.0
+        self.episode_return_, self._weight = 0.0, 1.0
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self.episode_return_ += float(reward)
+        self.episode_return_ += self._weight * float(reward)
+        self._weight *= self.discount
         if terminated or truncated:
             check_task_echo(info, self.task_, where="terminal step")
             info["episode_return"] = self.episode_return_

@@ -1,0 +1,86 @@
+"""The PPO student: its Stable-Baselines3 arguments, building or loading it, its sampled actions.
+
+PPO collects ``n_steps`` env steps per worker, then runs ``n_epochs`` passes of minibatches of
+``batch_size`` transitions (the point mass's reference: 2048 steps, 8 epochs of 32 minibatches).
+The curriculum vec env is the same as SAC's (:mod:`spalp.rl.vec`); PPO has no replay buffer, so
+a checkpoint is the model, the teacher and the tasks in flight. A resumed run starts a fresh
+rollout (the partial rollout of the killed process is lost, as SB3 starts one per ``learn``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecEnv
+
+__all__ = ["load_model", "new_model", "ppo_kwargs", "ppo_predictor"]
+
+
+def ppo_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
+    """``PPO(...)`` keyword arguments from the resolved config's ``[ppo]`` section."""
+    from spalp.rl.sac import activation_fn
+
+    ppo = cfg["ppo"]
+    grad = ppo["max_grad_norm"]
+    return {
+        "learning_rate": ppo["learning_rate"],
+        "n_steps": ppo["n_steps"],
+        "batch_size": ppo["batch_size"],
+        "n_epochs": ppo["n_epochs"],
+        "gamma": ppo["gamma"],
+        "gae_lambda": ppo["gae_lambda"],
+        "clip_range": ppo["clip_range"],
+        "ent_coef": ppo["ent_coef"],
+        "vf_coef": ppo["vf_coef"],
+        # "none": no clipping (torch's clip_grad_norm_ with an infinite norm leaves gradients).
+        "max_grad_norm": float("inf") if grad == "none" else grad,
+        "policy_kwargs": {
+            "net_arch": list(ppo["net_arch"]),
+            "activation_fn": activation_fn(ppo["activation"]),
+        },
+    }
+
+
+def new_model(
+    venv: VecEnv, cfg: dict[str, Any], n_envs: int, seed: int, *, hold_position: bool
+) -> PPO:
+    """A fresh PPO on ``venv`` (SB3 seeds torch with ``seed``); ``hold_position`` is refused."""
+    from stable_baselines3 import PPO
+
+    if hold_position:
+        raise ValueError("hold_position_init applies to SAC students only")
+    return PPO("MlpPolicy", venv, seed=seed, device=cfg["ppo"]["device"], verbose=0,
+               **ppo_kwargs(cfg))  # fmt: skip
+
+
+def load_model(checkpoint: dict[str, Any], venv: VecEnv, cfg: dict[str, Any]) -> PPO:
+    """The checkpoint's PPO on ``venv`` (``_last_obs`` dropped: ``learn`` resets the envs)."""
+    from stable_baselines3 import PPO
+
+    return PPO.load(checkpoint["model"], env=venv, device=cfg["ppo"]["device"],
+                    custom_objects={"_last_obs": None})  # fmt: skip
+
+
+def ppo_predictor(model: PPO, rng: np.random.Generator) -> Any:
+    """``predict(obs) -> actions`` sampling PPO's Gaussian policy with noise from ``rng``.
+
+    Actions are ``mean + std * eps`` (``eps ~ N(0, 1)`` from ``rng``, not torch's generator),
+    clipped to the action box as SB3 clips them when stepping the env.
+    """
+    import torch
+
+    policy = model.policy
+
+    def predict(obs: np.ndarray) -> np.ndarray:
+        obs_t, _ = policy.obs_to_tensor(obs)
+        with torch.no_grad():
+            dist = policy.get_distribution(obs_t).distribution
+        mean, std = dist.mean.cpu().numpy(), dist.stddev.cpu().numpy()
+        action = mean + std * rng.standard_normal(mean.shape)
+        return np.clip(action, model.action_space.low, model.action_space.high)
+
+    return predict

@@ -1,0 +1,90 @@
+"""The students ``spalp train`` can train: a registry of Stable-Baselines3 algorithms.
+
+A :class:`Student` says how to build a fresh model, how to restore one from a checkpoint, which
+SB3 class loads a saved model for re-evaluation, and how to sample its stochastic actions with a
+``numpy.random.Generator`` (evaluations never touch torch's generator). Two are registered:
+``"sac"`` (:mod:`spalp.rl.sac`, off-policy, replay buffer) and ``"ppo"`` (:mod:`spalp.rl.ppo`,
+on-policy). A run's algorithm is a fixed setting of the run (``run.json``'s ``algo``; runs written
+before it existed are SAC runs).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["STUDENTS", "Student", "get_student", "predictor"]
+
+
+@dataclass(frozen=True)
+class Student:
+    """One learner: ``name`` (``--algo``), its SB3 class name and its functions (see the module).
+
+    ``new(venv, cfg, n_envs, seed, hold_position=...)`` and ``load(checkpoint, venv, cfg)`` return
+    a model; ``sample(model, rng)`` returns ``predict(obs) -> actions`` with sampled actions.
+    ``off_policy``: whether it has a replay buffer and a ``learning_starts`` warm-up.
+    """
+
+    name: str
+    sb3_class: str
+    new: Callable[..., Any]
+    load: Callable[..., Any]
+    sample: Callable[[Any, np.random.Generator], Callable[[np.ndarray], np.ndarray]]
+    off_policy: bool
+
+    def model_class(self) -> Any:
+        """The SB3 algorithm class (imports Stable-Baselines3)."""
+        import stable_baselines3
+
+        return getattr(stable_baselines3, self.sb3_class)
+
+
+def _sac_sample(model: Any, rng: np.random.Generator) -> Callable[[np.ndarray], np.ndarray]:
+    from spalp.rl.rollouts import sac_predictor
+
+    return sac_predictor(model, deterministic=False, rng=rng)
+
+
+def _lazy(module: str, name: str) -> Callable[..., Any]:
+    """``module.name``, imported at the first call (the students' modules import SB3 lazily)."""
+
+    def call(*args: Any, **kwargs: Any) -> Any:
+        import importlib
+
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+    call.__name__ = name
+    return call
+
+
+STUDENTS: dict[str, Student] = {
+    "sac": Student("sac", "SAC", _lazy("spalp.rl.sac", "new_model"),
+                   _lazy("spalp.rl.sac", "load_model"), _sac_sample, off_policy=True),
+    "ppo": Student("ppo", "PPO", _lazy("spalp.rl.ppo", "new_model"),
+                   _lazy("spalp.rl.ppo", "load_model"), _lazy("spalp.rl.ppo", "ppo_predictor"),
+                   off_policy=False),
+}  # fmt: skip
+
+
+def get_student(name: str) -> Student:
+    """The student registered as ``name`` (``ValueError`` naming the known ones)."""
+    if name not in STUDENTS:
+        raise ValueError(f"unknown algo {name!r}; students: {', '.join(STUDENTS)}")
+    return STUDENTS[name]
+
+
+def predictor(
+    model: Any, *, deterministic: bool, rng: np.random.Generator | None
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``predict(obs) -> actions`` of any registered student's model (found by its class)."""
+    if deterministic:
+        return lambda obs: model.predict(obs, deterministic=True)[0]
+    if rng is None:
+        raise ValueError("a stochastic predictor needs a numpy.random.Generator rng")
+    for student in STUDENTS.values():
+        if type(model).__name__ == student.sb3_class:
+            return student.sample(model, rng)
+    raise ValueError(f"no registered student trains {type(model).__name__} models")
