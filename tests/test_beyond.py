@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from _helpers import assert_png
 from spalp.cli import main
 from spalp.experiments.beyond import (
     PROTOCOL,
@@ -72,6 +73,23 @@ def test_quick_command_line(tmp_path, capsys):
                  "--quiet"]) == 0  # fmt: skip
     printed = capsys.readouterr().out
     assert "held-out comparison" in printed and (out / "beyond.md").is_file()
+    figures = out / "figures"
+    assert_png(figures / "curves.png")
+    assert_png(figures / "alp_scale.png")
+    alphas = sorted(p.name for p in figures.glob("alpha_*.png"))
+    # one per SPALP variant and row: 2 rows x (spalp, spalp-ladder)
+    assert len(alphas) == 4 and all(n.startswith(("alpha_d2-linear-notl", "alpha_d2c20"))
+                                    for n in alphas), alphas  # fmt: skip
+    assert "figures:" in printed
+
+
+def test_alp_scale_needs_fit_logs(tmp_path):
+    from spalp.plots import plot_alp_scale, plot_beyond
+
+    with pytest.raises(ValueError, match="no run has a fit log"):
+        plot_alp_scale([], tmp_path / "a.png")
+    with pytest.raises(ValueError, match="no finished held-out run"):
+        plot_beyond(tmp_path)
 
 
 def test_rows_can_be_chosen_and_unknown_ones_are_refused():

@@ -283,6 +283,7 @@ def _add_table1_parser(sub: argparse._SubParsersAction) -> None:
     bey.add_argument("--jobs", **_flag(TOY_SCHEMA, "jobs"))
     bey.add_argument("--out", **_flag(TOY_SCHEMA, "out"), required=True)
     bey.add_argument("--quiet", action="store_true")
+    bey.add_argument("--no-plots", action="store_true", help="no figures in OUT/figures")
     bey.set_defaults(func=_cmd_beyond)
 
 
@@ -298,6 +299,15 @@ def _cmd_beyond(args: argparse.Namespace) -> int:
     )
     print(report.read_text(encoding="utf-8"), end="")
     print(f"report: {report}")
+    if not args.no_plots:
+        try:
+            from spalp.plots import plot_beyond
+
+            figures = plot_beyond(Path(args.out))
+        except ImportError as exc:  # matplotlib is imported only when the first figure is drawn
+            print(f"(no figures: {exc}; install the 'plot' extra)", file=sys.stderr)
+        else:
+            print(f"figures: {figures[0].parent}/ ({len(figures)} files)")
     return 0
 
 

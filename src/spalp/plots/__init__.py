@@ -10,6 +10,9 @@ fitted.
   :func:`plot_eval_curve` (RL test-set evaluations over env steps), mean +- SE over seeds;
 - :mod:`spalp.plots.fits`: :func:`plot_alpha` (SPALP's alpha over episodes, squashing-off
   periods shaded);
+- :mod:`spalp.plots.alp_scale`: :func:`plot_alp_scale` (the fits' mean ALP over episodes, log
+  scale, against the covariance floor) and :func:`plot_beyond` (the figures of a
+  ``spalp reproduce beyond`` directory);
 - :mod:`spalp.plots.mixtures`: :func:`plot_mixtures` (the fit windows and Gaussians over the task
   space, in task units);
 - :mod:`spalp.plots.tasks`: :func:`plot_test_tasks` (the walker's test tasks and their returns;
@@ -22,6 +25,7 @@ importing this package does not import it. The squashing-function figures, the s
 run, are drawn by ``scripts/plot_squash.py``.
 """
 
+from spalp.plots.alp_scale import plot_alp_scale, plot_beyond
 from spalp.plots.cli import add_plot_parser
 from spalp.plots.curves import mean_se, plot_curves, plot_eval_curve
 from spalp.plots.dirs import plot_dir
@@ -34,7 +38,9 @@ __all__ = [
     "MasteryTasks",
     "add_plot_parser",
     "mean_se",
+    "plot_alp_scale",
     "plot_alpha",
+    "plot_beyond",
     "plot_curves",
     "plot_dir",
     "plot_eval_curve",

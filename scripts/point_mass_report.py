@@ -1,0 +1,146 @@
+"""The point-mass teacher comparison: curves with bootstrap intervals and a Markdown report.
+
+    python scripts/point_mass_report.py runs/point-mass --out docs/results/point_mass
+
+Reads every run of a ``spalp sweep`` directory of kind ``point-mass`` (through
+``spalp.records``), and writes into ``--out``:
+
+- ``curves.png``: per teacher, the mean over seeds of the target set's mean discounted return and
+  success rate, and the uniform set's mean discounted return, over env steps, with 95 %
+  percentile-bootstrap intervals of the mean (10 000 resamples of the seeds, per evaluation step);
+- ``report.md``: per teacher, the final (last evaluation) and the area-under-curve (mean over all
+  evaluations) target discounted return and success rate, mean with a 95 % BCa bootstrap interval;
+  then every pair of teachers compared on the final target return: mean difference, its 95 % BCa
+  interval, Welch's p and Holm's correction over all pairs.
+
+Only finished runs (with ``summary.json``) count; the number of seeds per teacher is in the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from spalp.experiments.stats import compare_family
+from spalp.records import find_runs, read_run
+
+TARGET = "mean_discounted_return_target"
+SUCCESS = "success_rate_target"
+UNIFORM = "mean_discounted_return_uniform"
+PANELS = ((TARGET, "target: mean discounted return"), (SUCCESS, "target: success rate (%)"),
+          (UNIFORM, "uniform: mean discounted return"))  # fmt: skip
+
+
+def load(sweep: Path) -> dict[str, list[dict[str, np.ndarray]]]:
+    """``{teacher label: [evaluation columns of each finished run]}`` (teachers in sweep order)."""
+    runs: dict[str, list[dict[str, np.ndarray]]] = {}
+    for path in find_runs(sweep):
+        record = read_run(path)
+        if record.kind == "point-mass" and record.summary is not None:
+            runs.setdefault(record.teacher, []).append(record.evaluation())
+    if not runs:
+        raise SystemExit(f"no finished point-mass run under {sweep}")
+    return runs
+
+
+def _bootstrap_band(values: np.ndarray, rng: np.random.Generator, n: int = 10_000) -> np.ndarray:
+    """``(2, steps)`` percentile-bootstrap 95 % interval of the mean over seeds (rows)."""
+    idx = rng.integers(0, len(values), size=(n, len(values)))
+    means = values[idx].mean(axis=1)  # (n, steps)
+    return np.percentile(means, [2.5, 97.5], axis=0)
+
+
+def plot(runs: dict[str, list[dict[str, np.ndarray]]], out_png: Path) -> Path:
+    """The three panels of ``curves.png`` (see the module docstring)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(0)
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(5.2 * len(PANELS), 4.0))
+    for ax, (column, title) in zip(axes, PANELS, strict=True):
+        for teacher, evals in runs.items():
+            n = min(len(e["step"]) for e in evals)
+            steps = evals[0]["step"][:n]
+            values = np.stack([e[column][:n] for e in evals])
+            (line,) = ax.plot(steps, values.mean(axis=0), label=f"{teacher} (n={len(evals)})")
+            low, high = _bootstrap_band(values, rng)
+            ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+        ax.set_title(title)
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="small", loc="best")
+    fig.suptitle("Point mass, PPO: mean over seeds, 95 % bootstrap interval of the mean")
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png
+
+
+def _interval(values: np.ndarray) -> tuple[float, float]:
+    """95 % BCa bootstrap interval of the mean of ``values`` (NaNs for fewer than 2 or constant)."""
+    from scipy.stats import bootstrap
+
+    if len(values) < 2 or np.ptp(values) == 0:
+        return float(values.mean()), float(values.mean())
+    res = bootstrap((values,), np.mean, confidence_level=0.95, n_resamples=10_000,
+                    method="BCa", random_state=np.random.default_rng(0))  # fmt: skip
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _cell(values: np.ndarray, digits: int) -> str:
+    low, high = _interval(values)
+    return f"{values.mean():.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def report(runs: dict[str, list[dict[str, np.ndarray]]], command: str) -> str:
+    """The Markdown report (see the module docstring)."""
+    final = {t: np.array([e[TARGET][-1] for e in ev]) for t, ev in runs.items()}
+    lines = [
+        "Produced by `" + command + "`.", "",
+        "Per teacher, mean over seeds with a 95 % BCa bootstrap interval; *final* = the last "
+        "evaluation, *mean over training* = the mean of all evaluations (area under the curve).",
+        "", "| teacher | seeds | final target return | final target success % | "
+        "mean over training, target return | final uniform return |",
+        "|---|---:|---|---|---|---|",
+    ]  # fmt: skip
+    for teacher, evals in runs.items():
+        succ = np.array([e[SUCCESS][-1] for e in evals])
+        auc = np.array([e[TARGET].mean() for e in evals])
+        uni = np.array([e[UNIFORM][-1] for e in evals])
+        lines.append(f"| {teacher} | {len(evals)} | {_cell(final[teacher], 2)} | "
+                     f"{_cell(succ, 1)} | {_cell(auc, 2)} | {_cell(uni, 2)} |")  # fmt: skip
+    pairs = {f"{a} - {b}": (final[a], final[b]) for a, b in itertools.combinations(runs, 2)}
+    family = compare_family(pairs)
+    lines += ["", "Every pair on the final target return (discounted): difference of means, "
+              "95 % BCa bootstrap interval, Welch's p, Holm's correction over all pairs:", "",
+              "| pair | difference | 95 % interval | p | p (Holm) |", "|---|---:|---|---:|---:|"]
+    for name, r in family.items():
+        lines.append(f"| {name} | {r.difference:+.2f} | [{r.low:+.2f}, {r.high:+.2f}] | "
+                     f"{r.p:.3g} | {r.p_holm:.3g} |")  # fmt: skip
+    significant = [n for n, r in family.items() if r.significant]
+    lines += ["", "Pairs that differ at Holm p < 0.05: " + (", ".join(significant) or "none") + "."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sweep", type=Path, help="a spalp sweep directory of point-mass runs")
+    parser.add_argument("--out", type=Path, required=True, help="folder of curves.png, report.md")
+    args = parser.parse_args(argv)
+    runs = load(args.sweep)
+    plot(runs, args.out / "curves.png")
+    command = f"python scripts/point_mass_report.py {args.sweep} --out {args.out}"
+    (args.out / "report.md").write_text(report(runs, command), encoding="utf-8")
+    print(f"wrote {args.out / 'curves.png'} and {args.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
