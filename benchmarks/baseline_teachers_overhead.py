@@ -1,20 +1,23 @@
-"""Overhead of the baseline teachers RIAC and Covar-GMM (ALP-GMM alongside for scale).
+"""Overhead of the baseline teachers RIAC, Covar-GMM and SPDL (ALP-GMM alongside for scale).
 
 Prints (no asserts), per teacher with its default (original) hyperparameters on a 2-D task space:
 
 - microseconds per ``sample()`` + ``update()`` (the simulated reward is not timed): the median
-  over the episodes that ran no split (RIAC) or mixture fit (Covar-GMM, ALP-GMM), and the
-  amortised cost (whole run / episodes);
+  over the episodes that ran no split (RIAC), mixture fit (Covar-GMM, ALP-GMM) or distribution
+  update (SPDL), and the amortised cost (whole run / episodes, every update included);
 - RIAC: milliseconds per split attempt (median over the run; successful and failed ones), the
   number of regions at the end;
 - Covar-GMM: milliseconds per fit of the 9 candidate mixtures (k = 2..10) on 250 rows of
   ``[task (2), time, reward]``, median over the run, for both GMM backends;
+- SPDL: milliseconds per update (one trust-constr solve every 20 episodes from episode 100),
+  median over the run, for the runs of :data:`SPDL_RUNS`;
 - the size of the state file saved at the end of the run.
 
 Usage::
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/baseline_teachers_overhead.py
-    .venv/bin/python benchmarks/baseline_teachers_overhead.py --episodes 5000
+    .venv/bin/python benchmarks/baseline_teachers_overhead.py --episodes 5000 --spdl-episodes 2000
+    .venv/bin/python benchmarks/baseline_teachers_overhead.py --only-spdl
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ import numpy as np
 import spalp.teachers.alp_gmm as alp_module
 import spalp.teachers.covar_gmm as covar_module
 from spalp import TaskSpace
-from spalp.teachers import RIAC, Teacher, make
+from spalp.teachers import RIAC, SPDL, Teacher, make
 
 
 def reward_of(task: np.ndarray, episode: int, noise: float) -> float:
@@ -103,6 +106,15 @@ def bench_riac(episodes: int, seed: int) -> tuple[dict[str, float], RIAC]:
     return out, teacher
 
 
+def bench_spdl(episodes: int, seed: int, **options: Any) -> tuple[dict[str, float], SPDL]:
+    teacher = make("spdl", TaskSpace.unit(2), seed=seed, **options)
+    watch = Stopwatch(teacher._step)
+    teacher._step = watch  # type: ignore[method-assign]  # an instance attribute: timed
+    out = run(teacher, episodes, watch, seed)
+    del teacher._step
+    return out, teacher
+
+
 def bench_mixture_teacher(name: str, module: Any, episodes: int, seed: int,
                           backend: str) -> dict[str, float]:  # fmt: skip
     teacher = make(name, TaskSpace.unit(2), seed=seed, gmm_backend=backend)
@@ -115,6 +127,26 @@ def bench_mixture_teacher(name: str, module: Any, episodes: int, seed: int,
         module.fit_best_mixture = original
 
 
+#: SPDL rows: SPDL2 with the default perf_lb (3.5: never reached by rewards in [0, 1], so every
+#: update maximises performance), SPDL2 with a perf_lb that these rewards reach (then the updates
+#: minimise the KL to the target) and SPDL.
+SPDL_RUNS = (
+    ("spdl (spdl2)", {}),
+    ("spdl (spdl2, perf_lb 0.01)", {"perf_lb": 0.01}),
+    ("spdl (spdl)", {"variant": "spdl"}),
+)
+
+
+def other_rows(args: argparse.Namespace) -> tuple[list[tuple[str, str, dict, str]], RIAC]:
+    riac, teacher = bench_riac(args.episodes, args.seed)
+    rows = [("riac", "-", riac, "split")]
+    for backend, n in (("numpy", args.episodes), ("sklearn", args.sklearn_episodes)):
+        for name, module in (("covar-gmm", covar_module), ("alp-gmm", alp_module)):
+            result = bench_mixture_teacher(name, module, n, args.seed, backend)
+            rows.append((name, backend, result, "fit"))
+    return rows, teacher
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=20000)
@@ -124,34 +156,30 @@ def main() -> None:
         default=2500,
         help="episodes of the scikit-learn backend runs (its fits are slow)",
     )
+    parser.add_argument(
+        "--spdl-episodes",
+        type=int,
+        default=4000,
+        help="episodes of the SPDL runs (an update is a constrained solve)",
+    )
+    parser.add_argument("--only-spdl", action="store_true", help="run the SPDL rows only")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-        f"{os.cpu_count()} CPUs; {args.episodes} episodes, 2-D task space, default options\n"
+        f"{os.cpu_count()} CPUs; {args.episodes} episodes ({args.spdl_episodes} for SPDL), "
+        "2-D task space, default options\n"
     )
-    riac, teacher = bench_riac(args.episodes, args.seed)
-    rows = [("riac", "-", riac, "split")]
-    for backend, n in (("numpy", args.episodes), ("sklearn", args.sklearn_episodes)):
-        rows.append(
-            (
-                "covar-gmm",
-                backend,
-                bench_mixture_teacher("covar-gmm", covar_module, n, args.seed, backend),
-                "fit",
-            )
-        )
-        rows.append(
-            (
-                "alp-gmm",
-                backend,
-                bench_mixture_teacher("alp-gmm", alp_module, n, args.seed, backend),
-                "fit",
-            )
-        )
+    rows, teacher = ([], None) if args.only_spdl else other_rows(args)
+    spdl_teachers = []
+    for label, options in SPDL_RUNS:
+        result, spdl = bench_spdl(args.spdl_episodes, args.seed, **options)
+        rows.append((label, "-", result, "update"))
+        spdl_teachers.append((label, spdl))
     print(
-        "| teacher | GMM backend | us/episode (median, no split/fit) | us/episode (amortised) "
-        "| splits or fits | ms per split/fit (median) | state file (KiB) |"
+        "| teacher | GMM backend | us/episode (median, no split/fit/update) "
+        "| us/episode (amortised) "
+        "| splits, fits or updates | ms per split/fit/update (median) | state file (KiB) |"
     )
     print("|---|---|---:|---:|---:|---:|---:|")
     for name, backend, r, what in rows:
@@ -159,11 +187,20 @@ def main() -> None:
             f"| {name} | {backend} | {r['median_us']:.1f} | {r['amortised_us']:.1f} | "
             f"{r['n_special']:.0f} {what}s | {r['special_ms']:.2f} | {r['state_kb']:.0f} |"
         )
-    metrics = teacher.metrics()
-    print(
-        f"\nriac after {args.episodes} episodes: {metrics['n_regions']:.0f} regions "
-        f"({metrics['n_leaves']:.0f} leaves), {metrics['n_failed_splits']:.0f} failed splits"
-    )
+    print()
+    if teacher is not None:
+        metrics = teacher.metrics()
+        print(
+            f"riac after {args.episodes} episodes: {metrics['n_regions']:.0f} regions "
+            f"({metrics['n_leaves']:.0f} leaves), {metrics['n_failed_splits']:.0f} failed splits"
+        )
+    for label, spdl in spdl_teachers:
+        m = spdl.metrics()
+        print(
+            f"{label} after {args.spdl_episodes} episodes: {m['n_updates']:.0f} updates, "
+            f"{m['n_rejected']:.0f} rejected, {m['n_skipped']:.0f} skipped, reached "
+            f"{m['reached']:.0f}, KL to the target {m['kl_to_target']:.3g}"
+        )
 
 
 if __name__ == "__main__":

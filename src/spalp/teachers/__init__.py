@@ -1,5 +1,5 @@
 """Curriculum teachers: :class:`RandomTeacher`, :class:`ALPGMM`, :class:`SPALP`, and the
-baselines :class:`RIAC` and :class:`CovarGMM`.
+baselines :class:`RIAC`, :class:`CovarGMM` and :class:`SPDL` (SPDL / SPDL2, Klink et al.).
 
 >>> from spalp import TaskSpace
 >>> from spalp.teachers import make
@@ -18,11 +18,13 @@ from spalp.teachers.random import RandomTeacher
 from spalp.teachers.registry import available, get_class, make, register
 from spalp.teachers.riac import RIAC
 from spalp.teachers.spalp import SPALP, solve_alpha, squash
+from spalp.teachers.spdl import SPDL
 
 __all__ = [
     "ALPGMM",
     "RIAC",
     "SPALP",
+    "SPDL",
     "STATE_FORMAT_VERSION",
     "CovarGMM",
     "FitListener",
