@@ -243,3 +243,35 @@ def test_sweep_specs_take_the_algo():
                   episodes=4096, options={"algo": "trpo"})  # fmt: skip
     with pytest.raises(ValueError, match="algo must be one of"):
         check_rl_spec(bad)
+
+
+def test_spdl_trains_the_point_mass_with_the_profiles_distributions(tmp_path):
+    from spalp.teachers import Teacher
+
+    config = tmp_path / "c.toml"
+    spdl = "[teacher.spdl]\nupdate_every = 2\noffset = 1"
+    config.write_text(TINY.replace("[teacher]\nfit_rate = 4\nk_range = [2, 2]", spdl))
+    out = tmp_path / "run"
+    code = rl_cli(
+        "train", "point-mass", "--teacher", "spdl", "--steps", "640", "--eval-every", "640",
+        "--out", str(out), "--config", str(config), "--no-progress",
+    )  # fmt: skip
+    assert code == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["teacher_options"]["variant"] == "spdl"
+    assert run["teacher_options"]["init_mean"] == [0.0, 4.25, 2.0]
+    teacher = Teacher.load(out / "checkpoints" / "teacher_640.npz")
+    metrics = teacher.metrics()
+    assert metrics["n_updates"] >= 2 and metrics["step_kl"] <= 0.05 + 1e-6
+
+
+def test_every_baseline_runs_in_spalp_toy(tmp_path, capsys):
+    from spalp.cli import main
+
+    out = str(tmp_path / "toy")
+    code = main(["toy", "--teacher", "spdl", "riac", "covar-gmm", "--episodes", "400",
+                 "--seeds", "0", "--jobs", "1", "--quiet", "--out", out])  # fmt: skip
+    assert code == 0
+    printed = capsys.readouterr().out
+    for name in ("spdl", "riac", "covar-gmm"):
+        assert f"| {name} |" in printed
