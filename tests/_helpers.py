@@ -80,6 +80,29 @@ def rewrite_state(path: Path, edit: StateEdit) -> Path:
     np.savez(out, **arrays)
     return out
 
+
+def assert_edit_refused(path: Path, edit: StateEdit, match: str, used: Any) -> None:
+    """The state file ``path`` loads, its ``edit``ed copy is refused (``TeacherStateError``
+    matching ``match``) by ``Teacher.load`` and by ``used.load_state_dict``, which leaves the
+    teacher ``used`` exactly as it was."""
+    import pytest
+
+    from spalp.teachers import Teacher, TeacherStateError
+
+    Teacher.load(rewrite_state(path, lambda m, a: None))  # the control loads
+    edited = rewrite_state(path, edit)
+    with pytest.raises(TeacherStateError, match=match):
+        Teacher.load(edited)
+    before = used.state_dict()
+    with pytest.raises(TeacherStateError):
+        used.load_state_dict(Teacher.read_state(edited))
+    after = used.state_dict()
+    assert json.dumps(after["meta"]) == json.dumps(before["meta"])
+    assert after["arrays"].keys() == before["arrays"].keys()
+    for key, value in before["arrays"].items():
+        np.testing.assert_array_equal(after["arrays"][key], value)
+
+
 def edit_array(name: str, change: Callable[[np.ndarray], np.ndarray]) -> Callable[..., None]:
     def edit(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
         arrays[name] = change(arrays[name].copy())

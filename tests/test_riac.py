@@ -18,9 +18,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import spalp.teachers.riac as riac_module
+from _helpers import assert_edit_refused
 from _helpers import edit_array as _arr
 from _helpers import put_value as _put
-from _helpers import rewrite_state as rewrite
 from spalp import TaskSpace
 from spalp.cli import main
 from spalp.records import TEACHER_STATE
@@ -372,17 +372,9 @@ EDITS = [
 @pytest.mark.parametrize(("edit", "match"), [e[1:] for e in EDITS], ids=[e[0] for e in EDITS])
 def test_inconsistent_states_are_refused(edit: Callable[..., None], match: str,
                                          tmp_path: Path) -> None:  # fmt: skip
-    path = saved(tmp_path)
-    Teacher.load(rewrite(path, lambda m, a: None))  # the control loads
-    edited = rewrite(path, edit)
-    with pytest.raises(TeacherStateError, match=match):
-        Teacher.load(edited)
     used = RIAC(SPACE, seed=5, **SMALL)
     play(used, 40)
-    before = used.state_dict()
-    with pytest.raises(TeacherStateError):
-        used.load_state_dict(Teacher.read_state(edited))
-    assert json.dumps(used.state_dict()["meta"]) == json.dumps(before["meta"])
+    assert_edit_refused(saved(tmp_path), edit, match, used)
 
 
 def test_fuzzed_state_files_load_consistently_or_raise(tmp_path: Path) -> None:

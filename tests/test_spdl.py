@@ -21,6 +21,7 @@ from scipy.optimize import OptimizeResult, approx_fprime
 from scipy.stats import multivariate_normal
 
 import spalp.teachers.spdl as spdl_module
+from _helpers import assert_edit_refused
 from _helpers import edit_array as _arr
 from _helpers import put_value as _put
 from _helpers import rewrite_state as rewrite
@@ -477,17 +478,9 @@ EDITS = [
 @pytest.mark.parametrize(("edit", "match"), [e[1:] for e in EDITS], ids=[e[0] for e in EDITS])
 def test_inconsistent_states_are_refused(edit: Callable[..., None], match: str,
                                          tmp_path: Path) -> None:  # fmt: skip
-    path = saved(tmp_path)
-    Teacher.load(rewrite(path, lambda m, a: None))  # the control loads
-    edited = rewrite(path, edit)
-    with pytest.raises(TeacherStateError, match=match):
-        Teacher.load(edited)
     used = SPDL(SPACE, seed=5, **FAST)
     play(used, 12)
-    before = used.state_dict()
-    with pytest.raises(TeacherStateError):
-        used.load_state_dict(Teacher.read_state(edited))
-    assert json.dumps(used.state_dict()["meta"]) == json.dumps(before["meta"])
+    assert_edit_refused(saved(tmp_path), edit, match, used)
 
 
 def test_variant_specific_state_checks(tmp_path: Path) -> None:
