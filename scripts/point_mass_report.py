@@ -60,6 +60,7 @@ def plot(runs: dict[str, list[dict[str, np.ndarray]]], out_png: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     rng = np.random.default_rng(0)
     fig, axes = plt.subplots(1, len(PANELS), figsize=(5.2 * len(PANELS), 4.0))
@@ -73,6 +74,7 @@ def plot(runs: dict[str, list[dict[str, np.ndarray]]], out_png: Path) -> Path:
             ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
         ax.set_title(title)
         ax.set_xlabel("environment steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v / 1000:.0f}k"))
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize="small", loc="best")
     fig.suptitle("Point mass, PPO: mean over seeds, 95 % bootstrap interval of the mean")
