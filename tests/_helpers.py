@@ -81,6 +81,25 @@ def rewrite_state(path: Path, edit: StateEdit) -> Path:
     return out
 
 
+def edit_scalar(name: str, value: Any) -> StateEdit:
+    """A :data:`StateEdit` setting ``meta["scalars"][name] = value``."""
+
+    def edit(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        meta["scalars"][name] = value
+
+    return edit
+
+
+def assert_same_state(a: Any, b: Any) -> None:
+    """Teachers ``a`` and ``b`` have the same state, bit for bit (metadata, array dtypes, bytes)."""
+    sa, sb = a.state_dict(), b.state_dict()
+    assert json.dumps(sa["meta"], sort_keys=True) == json.dumps(sb["meta"], sort_keys=True)
+    assert sa["arrays"].keys() == sb["arrays"].keys()
+    for key, value in sa["arrays"].items():
+        assert value.dtype == sb["arrays"][key].dtype, key
+        assert value.tobytes() == sb["arrays"][key].tobytes(), key
+
+
 def assert_edit_refused(path: Path, edit: StateEdit, match: str, used: Any) -> None:
     """The state file ``path`` loads, its ``edit``ed copy is refused (``TeacherStateError``
     matching ``match``) by ``Teacher.load`` and by ``used.load_state_dict``, which leaves the

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import spalp.teachers.covar_gmm as covar_module
-from _helpers import assert_edit_refused
+from _helpers import assert_edit_refused, assert_same_state
 from _helpers import edit_array as _arr
 from _helpers import put_value as _put
 from spalp import TaskSpace
@@ -41,15 +41,6 @@ def play(teacher: Teacher, n: int, reward: Reward = rising_left, start: int = 0)
         tasks[i] = teacher.sample()
         teacher.update(tasks[i], reward(teacher.task_space.to_unit(tasks[i]), start + i))
     return tasks
-
-
-def assert_same_state(a: Teacher, b: Teacher) -> None:
-    sa, sb = a.state_dict(), b.state_dict()
-    assert json.dumps(sa["meta"], sort_keys=True) == json.dumps(sb["meta"], sort_keys=True)
-    assert sa["arrays"].keys() == sb["arrays"].keys()
-    for key, value in sa["arrays"].items():
-        assert value.dtype == sb["arrays"][key].dtype, key
-        assert value.tobytes() == sb["arrays"][key].tobytes(), key
 
 
 def fixed_mixture(lp: list[float], d: int = 2) -> Mixture:
@@ -309,12 +300,6 @@ def saved(tmp_path: Path) -> Path:
     t = CovarGMM(SPACE, seed=5, **FAST)
     play(t, 120)
     return t.save(tmp_path / "covar.npz")
-
-
-
-
-
-
 
 
 def _meta(*path: str, value: Any) -> Callable[..., None]:

@@ -18,8 +18,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import spalp.teachers.riac as riac_module
-from _helpers import assert_edit_refused
+from _helpers import assert_edit_refused, assert_same_state
 from _helpers import edit_array as _arr
+from _helpers import edit_scalar as _scalar
 from _helpers import put_value as _put
 from spalp import TaskSpace
 from spalp.cli import main
@@ -44,15 +45,6 @@ def play(teacher: Teacher, n: int, reward: Reward = learnable_left, start: int =
         tasks[i] = teacher.sample()
         teacher.update(tasks[i], reward(teacher.task_space.to_unit(tasks[i]), start + i))
     return tasks
-
-
-def assert_same_state(a: Teacher, b: Teacher) -> None:
-    sa, sb = a.state_dict(), b.state_dict()
-    assert json.dumps(sa["meta"], sort_keys=True) == json.dumps(sb["meta"], sort_keys=True)
-    assert sa["arrays"].keys() == sb["arrays"].keys()
-    for key, value in sa["arrays"].items():
-        assert value.dtype == sb["arrays"][key].dtype, key
-        assert value.tobytes() == sb["arrays"][key].tobytes(), key
 
 
 # ---------------------------------------------------------------------- ALP
@@ -328,19 +320,6 @@ def saved(tmp_path: Path) -> Path:
     t = RIAC(SPACE, seed=5, **SMALL)
     play(t, 300)
     return t.save(tmp_path / "riac.npz")
-
-
-
-
-
-
-
-
-def _scalar(name: str, value: Any) -> Callable[..., None]:
-    def edit(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
-        meta["scalars"][name] = value
-
-    return edit
 
 
 EDITS = [

@@ -21,8 +21,9 @@ from scipy.optimize import OptimizeResult, approx_fprime
 from scipy.stats import multivariate_normal
 
 import spalp.teachers.spdl as spdl_module
-from _helpers import assert_edit_refused
+from _helpers import assert_edit_refused, assert_same_state
 from _helpers import edit_array as _arr
+from _helpers import edit_scalar as _scalar
 from _helpers import put_value as _put
 from _helpers import rewrite_state as rewrite
 from spalp import TaskSpace
@@ -73,15 +74,6 @@ def play(teacher: Teacher, n: int, reward: Reward = easy_right, start: int = 0) 
         tasks[i] = teacher.sample()
         teacher.update(tasks[i], reward(tasks[i], start + i))
     return tasks
-
-
-def assert_same_state(a: Teacher, b: Teacher) -> None:
-    sa, sb = a.state_dict(), b.state_dict()
-    assert json.dumps(sa["meta"], sort_keys=True) == json.dumps(sb["meta"], sort_keys=True)
-    assert sa["arrays"].keys() == sb["arrays"].keys()
-    for key, value in sa["arrays"].items():
-        assert value.dtype == sb["arrays"][key].dtype, key
-        assert value.tobytes() == sb["arrays"][key].tobytes(), key
 
 
 def gaussian(t: SPDL) -> np.ndarray:
@@ -433,13 +425,6 @@ def saved(tmp_path: Path, **options: Any) -> Path:
     t = SPDL(SPACE, seed=5, **{**FAST, **options})
     play(t, 35)
     return t.save(tmp_path / "spdl.npz")
-
-
-def _scalar(name: str, value: Any) -> Callable[..., None]:
-    def edit(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
-        meta["scalars"][name] = value
-
-    return edit
 
 
 EDITS = [
