@@ -2,7 +2,8 @@
 
 An honest protocol in two phases, both through the sweep machinery (resumable, any backend):
 
-1. **Tuning.** Every variant (ALP-GMM, SPALP, SPALP with a ladder bound) has a grid of option
+1. **Tuning.** Every variant (ALP-GMM, SPALP, SPALP with a ladder bound, SPALP with a scale-free
+   ALP column) has a grid of option
    values of the *same size* (the same tuning budget for the baseline as for SPALP). Every grid
    point runs on every configuration with the **tuning seeds** (100-109); per (variant,
    configuration) the grid point with the best mean final % mastered is chosen.
@@ -84,6 +85,11 @@ PROTOCOL = Protocol(
         "spalp-ladder": (
             "spalp", {"reward_bound": -0.2},
             {"ladder_step": [0.1, 0.2], "max_history": [None, 2000]},
+        ),
+        # SPALP with the scale-free ALP column (the squashed ALPs divided by their maximum).
+        "spalp-scaled": (
+            "spalp", {"alp_scale": "max"},
+            {"reward_bound": [-0.05, -0.2], "max_history": [None, 2000]},
         ),
     },
     configs=_configs(),
