@@ -86,7 +86,8 @@ def plot(runs: dict[str, list[dict[str, np.ndarray]]], out_png: Path) -> Path:
 
 
 def _interval(values: np.ndarray) -> tuple[float, float]:
-    """95 % BCa bootstrap interval of the mean of ``values`` (NaNs for fewer than 2 or constant)."""
+    """95 % BCa bootstrap interval of the mean of ``values`` (the mean twice for fewer than 2
+    values or constant ones)."""
     from scipy.stats import bootstrap
 
     if len(values) < 2 or np.ptp(values) == 0:

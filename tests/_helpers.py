@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -67,6 +69,30 @@ max_episode_steps = 40
 # ---------------------------------------------------------------- editing teacher state files
 #: An edit of a state file's (metadata, arrays), in place.
 StateEdit = Callable[[dict[str, Any], dict[str, np.ndarray]], None]
+
+
+def members(data: bytes) -> dict[str, bytes]:
+    """The members of a zip archive (a state file), by name."""
+    with zipfile.ZipFile(io.BytesIO(data)) as archive:
+        return {info.filename: archive.read(info) for info in archive.infolist()}
+
+
+def zipped(content: dict[str, bytes]) -> bytes:
+    """An archive of ``content`` with valid checksums (whatever the members hold)."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, data in content.items():
+            archive.writestr(name, data)
+    return buffer.getvalue()
+
+
+def flip_member_bit(content: dict[str, bytes], rng: np.random.Generator) -> bytes:
+    """``content`` re-zipped (valid checksums) with one random bit of one random member flipped."""
+    name = list(content)[int(rng.integers(len(content)))]
+    raw = bytearray(content[name])
+    pos = int(rng.integers(len(raw)))
+    raw[pos] ^= 1 << int(rng.integers(8))
+    return zipped({**content, name: bytes(raw)})
 
 
 def rewrite_state(path: Path, edit: StateEdit) -> Path:

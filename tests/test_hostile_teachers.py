@@ -16,7 +16,6 @@ import json
 import math
 import pickle
 import warnings
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -27,6 +26,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import spalp.teachers.alp_gmm as alp_module
+from _helpers import StateEdit, members, zipped
+from _helpers import rewrite_state as rewrite
 from spalp import TaskSpace
 from spalp.teachers import (
     ALPGMM,
@@ -331,20 +332,6 @@ def fitted_state_file(tmp_path: Path, name: str = "spalp") -> tuple[Teacher, Pat
     return teacher, teacher.save(tmp_path / f"{name}.npz")
 
 
-def members(data: bytes) -> dict[str, bytes]:
-    with zipfile.ZipFile(io.BytesIO(data)) as archive:
-        return {info.filename: archive.read(info) for info in archive.infolist()}
-
-
-def zipped(content: dict[str, bytes]) -> bytes:
-    """An archive of ``content`` with valid checksums (whatever the members hold)."""
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w") as archive:
-        for name, data in content.items():
-            archive.writestr(name, data)
-    return buffer.getvalue()
-
-
 def damaged(data: bytes, content: dict[str, bytes], rng: np.random.Generator) -> bytes:
     """One random damage: a flipped bit, a truncation or overwritten bytes of the file, or the
     same done to one member (often in its header), re-zipped with valid checksums."""
@@ -386,9 +373,6 @@ def test_fuzzed_state_files_load_consistently_or_raise_teacher_state_error(
         loaded += 1
         assert_consistent(teacher)
     assert loaded < 300  # the damage is real
-
-
-StateEdit = Callable[[dict[str, Any], dict[str, np.ndarray]], None]
 
 
 def _set(path: tuple[Any, ...], value: Any) -> StateEdit:
@@ -483,18 +467,6 @@ CONSISTENCY_EDITS: list[tuple[str, StateEdit, str]] = [
 
 def _toggle(values: dict[str, Any], key: str) -> None:
     values[key] = not values[key]
-
-
-def rewrite(path: Path, edit: StateEdit) -> Path:
-    """A copy of the state file at ``path`` after ``edit(meta, arrays)`` (valid checksums)."""
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files}
-    meta = json.loads(arrays.pop("__meta__").tobytes().decode("utf-8"))
-    edit(meta, arrays)
-    arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode("utf-8"), np.uint8)
-    out = path.with_name("edited.npz")
-    np.savez(out, **arrays)
-    return out
 
 
 @pytest.mark.parametrize(

@@ -3,11 +3,9 @@ round trips, state validation, hostile rewards and the toy command (with Covar-G
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import warnings
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -18,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import spalp.teachers.riac as riac_module
-from _helpers import assert_edit_refused, assert_same_state
+from _helpers import assert_edit_refused, assert_same_state, flip_member_bit, members
 from _helpers import edit_array as _arr
 from _helpers import edit_scalar as _scalar
 from _helpers import put_value as _put
@@ -358,21 +356,11 @@ def test_inconsistent_states_are_refused(edit: Callable[..., None], match: str,
 
 def test_fuzzed_state_files_load_consistently_or_raise(tmp_path: Path) -> None:
     path = saved(tmp_path)
-    data = path.read_bytes()
-    with zipfile.ZipFile(io.BytesIO(data)) as archive:
-        content = {i.filename: archive.read(i) for i in archive.infolist()}
+    content = members(path.read_bytes())
     rng = np.random.default_rng(3)
     target, loaded = tmp_path / "fuzzed.npz", 0
     for _ in range(200):
-        name = list(content)[int(rng.integers(len(content)))]
-        raw = bytearray(content[name])
-        pos = int(rng.integers(len(raw)))
-        raw[pos] ^= 1 << int(rng.integers(8))
-        buffer = io.BytesIO()
-        with zipfile.ZipFile(buffer, "w") as archive:
-            for key, value in {**content, name: bytes(raw)}.items():
-                archive.writestr(key, value)
-        target.write_bytes(buffer.getvalue())
+        target.write_bytes(flip_member_bit(content, rng))
         try:
             teacher = Teacher.load(target)
         except TeacherStateError:

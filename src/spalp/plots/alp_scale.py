@@ -30,9 +30,10 @@ __all__ = ["plot_alp_scale", "plot_beyond"]
 REG_COVAR_STD = 1e-3
 
 
-def _median_curve(records: list[RunRecord]) -> tuple[np.ndarray, np.ndarray]:
-    """``(episodes, median mean ALP)`` over the runs' fits, at the episodes every run fitted at."""
-    logs = [f for f in (r.fits() for r in records) if f is not None and f["episode"].size]
+def _median_curve(fits: list[dict[str, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """``(episodes, median mean ALP)`` over the runs' fit logs, at the episodes every run fitted
+    at."""
+    logs = [f for f in fits if f["episode"].size]
     if not logs:
         return np.zeros(0), np.zeros(0)
     n = min(f["episode"].size for f in logs)
@@ -45,7 +46,12 @@ def plot_alp_scale(runs: Iterable[RunLike], out_png: PathLike) -> Path:
 
     ``ValueError`` when no run has a fit log with rows (random, RIAC and Covar-GMM publish none).
     """
-    records = [r for r in as_records(runs) if r.fits() is not None]
+    fits = {}  # each run's fits.csv, read once
+    for r in as_records(runs):
+        log = r.fits()
+        if log is not None:
+            fits[id(r)] = (r, log)
+    records = [r for r, _ in fits.values()]
     groups = by_env_and_teacher(records)
     if not groups:
         raise ValueError("no run has a fit log (fits.csv) with ALP mixture fits")
@@ -54,7 +60,7 @@ def plot_alp_scale(runs: Iterable[RunLike], out_png: PathLike) -> Path:
     fig, axes = panel_grid(len(groups), (5.2, 3.9))
     for ax, (env, by_teacher) in zip(axes, groups.items(), strict=True):
         for teacher, group in by_teacher.items():
-            ep, alp = _median_curve(group)
+            ep, alp = _median_curve([fits[id(r)][1] for r in group])
             shown = alp > 0  # a log axis cannot show fits whose window held no progress yet
             ax.plot(ep[shown], alp[shown], color=colour[teacher], lw=1.5,
                     label=f"{teacher} (n={len(group)})")  # fmt: skip

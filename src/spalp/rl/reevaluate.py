@@ -11,6 +11,7 @@ from spalp.rl.evaluator import Evaluator
 from spalp.rl.metrics import EvaluationResult, SuccessEvaluation
 from spalp.rl.profiles import get_profile
 from spalp.rl.run_files import CKPT_DIR, EVAL_FILE, REEVAL_FILE, read_run_file
+from spalp.rl.run_plan import stored_setting
 from spalp.schema import check_value
 
 __all__ = ["evaluate", "evaluate_run", "last_evaluation"]
@@ -49,7 +50,7 @@ def evaluate_run(
     n_tasks = check_value(n_tasks, TRAIN_ARGS["n_tasks"], "n_tasks")
     evaluator = _evaluator(stored, n_tasks, progress)
     log = evaluator.log(run_dir / REEVAL_FILE)
-    model_class = get_student(stored.get("algo", "sac")).model_class()
+    model_class = get_student(stored_setting(stored, "algo")).model_class()
     model = model_class.load(checkpoint["model"], device="cpu")
     result = evaluator(model)
     log.append(int(checkpoint["step"]), result)

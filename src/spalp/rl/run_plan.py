@@ -17,12 +17,17 @@ from spalp.rl.config import load_config, resolve_config
 from spalp.rl.profiles import TrainingProfile
 from spalp.rl.run_files import CKPT_DIR, RUN_FILE
 
-__all__ = ["FIXED_ON_RESUME", "RunPlan", "plan_run"]
+__all__ = ["FIXED_ON_RESUME", "RunPlan", "plan_run", "stored_setting"]
 
 #: Settings that must not change when a run is resumed.
 FIXED_ON_RESUME = ("env", "algo", "teacher", "n_envs", "seed", "reward_bound", "config")
 #: What a stored run.json without the key means (runs written before the key existed).
 _STORED_DEFAULTS = {"algo": "sac"}
+
+
+def stored_setting(stored: dict[str, Any], key: str) -> Any:
+    """Setting ``key`` of a run's ``run.json`` (its default for runs written before the key)."""
+    return stored.get(key, _STORED_DEFAULTS.get(key))
 
 Config = str | os.PathLike[str] | dict[str, Any] | None
 
@@ -105,7 +110,7 @@ def _check_resumable(run_dir: Path, settings: dict[str, Any], *, keep_config: bo
     if keep_config:
         settings["config"] = stored["config"]
     for key in FIXED_ON_RESUME:
-        before = stored.get(key, _STORED_DEFAULTS.get(key))
+        before = stored_setting(stored, key)
         if before != settings[key]:
             raise ValueError(
                 f"cannot resume {run_dir} with {key} = {settings[key]!r}: the run was started "
