@@ -30,13 +30,28 @@ from numpy.typing import ArrayLike
 
 from spalp.tasks import TaskSpace
 
-__all__ = ["Setter", "TaskParams"]
+__all__ = ["Setter", "TaskParams", "reset_options"]
 
 #: How one task dimension reaches the env: a dotted attribute path on ``env.unwrapped`` (for
 #: example ``"m"`` or ``"model.opt.gravity"``), or a function ``f(env.unwrapped, value)``.
 Setter = str | Callable[[Any, float], None]
 
 _APPLY_AT = ("before_reset", "after_reset")
+
+
+def reset_options(options: Any, where: str) -> dict[str, Any]:
+    """A new dict of a ``reset``'s ``options`` (``None``: empty); ``where`` names the reset.
+
+    Raises ``TypeError`` when ``options`` is neither a mapping nor ``None`` (a list, say).
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(
+            f"{where}: options must be a dict (for example {{'task': [...]}}) or None, got "
+            f"{type(options).__name__}: {options!r}"
+        )
+    return dict(options)
 
 
 class TaskParams(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -102,6 +117,10 @@ class TaskParams(gym.Wrapper, gym.utils.RecordConstructorArgs):
             apply_at=apply_at,
             _disable_deepcopy=True,
         )
+        if not isinstance(env, gym.Env):
+            raise TypeError(
+                f"TaskParams needs a gymnasium.Env to wrap, got {type(env).__name__}: {env!r}"
+            )
         super().__init__(env)
         if not isinstance(task_space, TaskSpace):
             raise TypeError(
@@ -130,7 +149,7 @@ class TaskParams(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         """Apply the task of ``options["task"]`` (or the last one), then reset the env."""
-        options = dict(options or {})
+        options = reset_options(options, "TaskParams.reset")
         task = options.pop("task", None)
         if task is not None:
             self._task = self.task_space.check(task)
@@ -162,6 +181,12 @@ class _AttributeSetter:
         self.path = path
         *self._parents, self._leaf = path.split(".")
 
+    def target(self, root: Any) -> tuple[Any, str]:
+        """``(the object holding the attribute, the attribute's name)`` on ``root`` now."""
+        for part in self._parents:
+            root = getattr(root, part)
+        return root, self._leaf
+
     def __call__(self, target: Any, value: float) -> None:
         for part in self._parents:
             target = getattr(target, part)
@@ -185,6 +210,12 @@ def _build_setters(
     root: Any, space: TaskSpace, setters: Mapping[str, Setter] | None
 ) -> tuple[Callable[[Any, float], None], ...]:
     """One callable per task dimension, in the order of ``space.names``."""
+    repeated = sorted({n for i, n in enumerate(space.names) if n in space.names[:i]})
+    if repeated:
+        raise ValueError(
+            f"TaskParams needs distinct task dimension names, got {list(space.names)} "
+            f"({repeated} repeated): each name maps one parameter"
+        )
     if setters is None:
         setters = {name: name for name in space.names}
     elif not isinstance(setters, Mapping):
@@ -196,7 +227,36 @@ def _build_setters(
             f"setters must map exactly the task dimensions {list(space.names)}; "
             f"missing {missing}, unknown {unknown}"
         )
-    return tuple(_one_setter(root, name, setters[name]) for name in space.names)
+    built = tuple(_one_setter(root, name, setters[name]) for name in space.names)
+    _check_distinct_targets(root, space.names, built)
+    return built
+
+
+def _check_distinct_targets(
+    root: Any, names: tuple[str, ...], setters: tuple[Callable[[Any, float], None], ...]
+) -> None:
+    """Refuse two dimensions setting one parameter: the second would overwrite the first, and
+    ``info["task"]`` would report a value the env does not run."""
+    seen: dict[Any, int] = {}
+    holders = []  # keeps the objects alive while their ids are compared
+    shown = []
+    for i, setter in enumerate(setters):
+        if isinstance(setter, _AttributeSetter):
+            holder, leaf = setter.target(root)
+            holders.append(holder)
+            key: Any = ("attribute", id(holder), leaf)
+            shown.append(f"env.unwrapped.{setter.path}")
+        else:
+            key = ("function", id(setter))
+            shown.append(f"function {setter!r}")
+        if key in seen:
+            j = seen[key]
+            raise ValueError(
+                f"task dimensions {j} ({names[j]!r}: {shown[j]}) and {i} ({names[i]!r}: "
+                f"{shown[i]}) set the same parameter, so the second would overwrite the first; "
+                "map each task dimension to its own attribute or function"
+            )
+        seen[key] = i
 
 
 def _one_setter(root: Any, name: str, setter: Setter) -> Callable[[Any, float], None]:

@@ -37,8 +37,11 @@ from numpy.typing import ArrayLike
 from syllabus.core import Curriculum, TaskWrapper
 from syllabus.task_space import BoxTaskSpace
 
-from spalp.rl.wrappers import check_task_echo
+from spalp.envs.task_params import reset_options
+from spalp.rl.wrappers import check_task_echo, check_teacher
+from spalp.schema import check_int
 from spalp.tasks import TaskSpace
+from spalp.teachers.base import check_reward
 
 __all__ = ["SpalpCurriculum", "SpalpTaskWrapper"]
 
@@ -82,7 +85,7 @@ class SpalpCurriculum(Curriculum):
     """
 
     def __init__(self, teacher: Any, task_space: BoxTaskSpace | None = None):
-        space = _teacher_space(teacher)
+        space = check_teacher(teacher, "SpalpCurriculum")
         if task_space is None:
             task_space = BoxTaskSpace(space.to_box())
         else:
@@ -96,10 +99,9 @@ class SpalpCurriculum(Curriculum):
     # ------------------------------------------------------------------ Syllabus API
     def sample(self, k: int = 1) -> list[np.ndarray]:
         """``k`` tasks from the teacher: a list of arrays of shape ``(d,)`` in task units."""
-        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
-            raise ValueError(f"k must be a positive integer, got {k!r}")
+        k = check_int("k", k)
         with self.lock:
-            tasks = [self.teacher.sample() for _ in range(int(k))]
+            tasks = [self.teacher.sample() for _ in range(k)]
         return [np.asarray(task).astype(self._dtype) for task in tasks]
 
     def update_on_episode(
@@ -112,12 +114,22 @@ class SpalpCurriculum(Curriculum):
     ) -> None:
         """Report an episode on ``task`` with undiscounted ``episode_return`` to the teacher.
 
-        ``length`` (steps), ``progress`` and ``env_id`` are not used by the teacher.
+        ``length`` (steps), ``progress`` and ``env_id`` are not used by the teacher. A return that
+        is not a finite real number (a string, a bool, ``None``) or a task that is not a point of
+        the teacher's task space raises ``ValueError`` before anything is recorded.
         """
+        where = "SpalpCurriculum.update_on_episode"
+        try:
+            value = check_reward(episode_return)
+        except ValueError:
+            raise ValueError(
+                f"{where}: episode_return must be a finite real number (strings and bools are "
+                f"not numbers), got {episode_return!r}"
+            ) from None
+        task_arr = self.teacher.task_space.check(task, what=f"{where}: task")
         super().update_on_episode(episode_return, length, task, progress, env_id=env_id)
-        task_arr = np.asarray(task, dtype=np.float64)
         with self.lock:
-            self.teacher.update(task_arr, float(episode_return))
+            self.teacher.update(task_arr, value)
             self.n_updates_ += 1
 
     def _sample_distribution(self) -> list[float]:
@@ -206,7 +218,7 @@ class SpalpTaskWrapper(TaskWrapper):
         options: dict[str, Any] | None = None,
     ) -> tuple[Any, dict[str, Any]]:
         """Reset the env on ``new_task`` (task units, shape ``(d,)``), or on its current task."""
-        options = dict(options or {})
+        options = reset_options(options, "SpalpTaskWrapper.reset")
         if new_task is not None:
             if options.get("task") is not None:
                 raise ValueError("pass the task either as new_task or as options['task'], not both")
@@ -240,21 +252,6 @@ def _write(writer: Any, name: str, value: float, step: int | None) -> None:
         writer.add_scalar(name, value, step)
     else:
         writer.log({name: value})
-
-
-def _teacher_space(teacher: Any) -> TaskSpace:
-    """The teacher's spalp TaskSpace, checking it looks like a teacher."""
-    space = getattr(teacher, "task_space", None)
-    if not (
-        isinstance(space, TaskSpace)
-        and callable(getattr(teacher, "sample", None))
-        and callable(getattr(teacher, "update", None))
-    ):
-        raise TypeError(
-            "teacher must be a spalp teacher (sample(), update(task, reward) and a spalp.TaskSpace "
-            f"task_space), got {teacher!r}"
-        )
-    return space
 
 
 def _check_same_bounds(task_space: Any, space: TaskSpace) -> None:

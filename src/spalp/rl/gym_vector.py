@@ -55,7 +55,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv, VectorEnv, VectorWrapper
 
-from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env, tasks_in_flight
+from spalp.envs.task_params import reset_options
+from spalp.rl.wrappers import (
+    _ECHO_ATOL,
+    TaskQueueWrapper,
+    build_env,
+    check_teacher,
+    space_mismatch,
+    tasks_in_flight,
+)
+from spalp.schema import check_int
 
 try:  # Gymnasium >= 1.1
     from gymnasium.vector import AutoresetMode
@@ -116,9 +125,12 @@ class CurriculumVectorEnv(VectorWrapper):
     """
 
     def __init__(self, env: VectorEnv, teacher: Any, *, seed: int | None = None):
+        space = check_teacher(teacher, "CurriculumVectorEnv")
+        if seed is not None:
+            seed = check_int("CurriculumVectorEnv seed", seed, ge=0)
         super().__init__(env)
         self.autoreset_mode = _autoreset_mode_of(env)
-        _check_workers(env.unwrapped)
+        _check_workers(env.unwrapped, space)
         self.teacher = teacher
         n = self.num_envs
         self._current: list[np.ndarray | None] = [None] * n  # the episode running
@@ -201,7 +213,7 @@ class CurriculumVectorEnv(VectorWrapper):
 
         ``options`` go to every sub-env's reset and must not contain ``"task"``.
         """
-        options = dict(options or {})
+        options = reset_options(options, "CurriculumVectorEnv.reset")
         if "task" in options:
             raise ValueError(
                 "CurriculumVectorEnv chooses the tasks itself; do not pass options['task']"
@@ -307,8 +319,12 @@ def _autoreset_mode_of(env: VectorEnv) -> AutoresetMode:
     return _as_autoreset_mode(mode)
 
 
-def _check_workers(base: Any) -> None:
-    """Check every sub-env has a TaskQueueWrapper with worker index ``i``; set unset indices."""
+def _check_workers(base: Any, space: Any) -> None:
+    """Check every sub-env has a TaskQueueWrapper with worker index ``i``; set unset indices.
+
+    Also check that the task space every sub-env declares (and its TaskQueueWrapper's, if it has
+    one) has the bounds of ``space``, the teacher's.
+    """
     if not (hasattr(base, "call") and hasattr(base, "set_attr")):
         raise TypeError(f"CurriculumVectorEnv needs a vector env with call/set_attr, got {base!r}")
     n = base.num_envs
@@ -327,6 +343,17 @@ def _check_workers(base: Any) -> None:
             f"the sub-envs' TaskQueueWrapper worker indices are {indices}, expected "
             f"{list(range(n))} (sub-env i needs worker_index=i)"
         )
+    declared = base.call("declared_task_space")
+    queues = base.get_attr("task_space")
+    for i, (env_space, queue_space) in enumerate(zip(declared, queues, strict=True)):
+        for what, other in (("declares", env_space), ("'s TaskQueueWrapper checks", queue_space)):
+            problem = None if other is None else space_mismatch(space, other)
+            if problem is not None:
+                raise ValueError(
+                    f"the teacher's task space {space!r} differs from the task space sub-env {i} "
+                    f"{what}, {other!r}: {problem}; build the teacher on the env's task space "
+                    "(env.get_wrapper_attr('task_space'))"
+                )
 
 
 def make_curriculum_vector_env(
@@ -360,20 +387,31 @@ def make_curriculum_vector_env(
     start_method:
         Multiprocessing start method of ``AsyncVectorEnv`` (``None``: Gymnasium's default).
     """
-    if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
-        raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+    space = check_teacher(teacher, "make_curriculum_vector_env")
+    n_envs = check_int("make_curriculum_vector_env n_envs", n_envs)
     if vectorization not in VECTORIZATIONS:
         raise ValueError(f"vectorization must be one of {VECTORIZATIONS}, got {vectorization!r}")
     if not (isinstance(env, str) or callable(env)):
         raise TypeError(f"env must be a Gymnasium id or a factory, got {env!r}")
+    if not (env_kwargs is None or isinstance(env_kwargs, Mapping)):
+        raise TypeError(
+            f"make_curriculum_vector_env env_kwargs must be a dict of gym.make keyword arguments "
+            f"or None, got {type(env_kwargs).__name__}: {env_kwargs!r}"
+        )
+    if seed is not None:
+        seed = check_int("make_curriculum_vector_env seed", seed, ge=0)
     mode = _as_autoreset_mode(autoreset_mode)
-    kwargs = env_kwargs or {}
-    fns = [_WorkerFactory(env, kwargs, teacher.task_space, i) for i in range(int(n_envs))]
+    kwargs = dict(env_kwargs or {})
+    fns = [_WorkerFactory(env, kwargs, space, i) for i in range(n_envs)]
     if vectorization == "sync":
         venv: VectorEnv = SyncVectorEnv(fns, autoreset_mode=mode)
     else:
         venv = AsyncVectorEnv(fns, context=start_method, autoreset_mode=mode)
-    return CurriculumVectorEnv(venv, teacher, seed=seed)
+    try:
+        return CurriculumVectorEnv(venv, teacher, seed=seed)
+    except BaseException:
+        venv.close()  # its worker processes, when refused (task spaces that differ, say)
+        raise
 
 
 class _WorkerFactory:

@@ -25,9 +25,21 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import ArrayLike
 
+from spalp.envs.task_params import reset_options
+from spalp.schema import Field, check_int, check_value
 from spalp.tasks import TaskSpace
+from spalp.teachers._checks import get_int
 
-__all__ = ["CurriculumWrapper", "TaskQueueWrapper", "check_task_echo"]
+__all__ = [
+    "CurriculumWrapper",
+    "TaskQueueWrapper",
+    "check_task_echo",
+    "check_teacher",
+    "space_mismatch",
+]
+
+# The keys of a vectorised curriculum's state_dict.
+_STATE_KEYS = ("current", "queued", "n_reported")
 
 # Echoed tasks may differ from the requested one by the round-off of TaskSpace.check's clipping.
 _ECHO_ATOL = 1e-8
@@ -56,6 +68,48 @@ def check_task_echo(info: dict[str, Any], expected: np.ndarray | None, *, where:
     return echoed
 
 
+def check_teacher(teacher: Any, where: str) -> TaskSpace:
+    """``teacher.task_space``, checking ``teacher`` is a spalp teacher; ``where`` names the caller.
+
+    A teacher here is a :class:`spalp.teachers.Teacher` or anything with ``sample()``,
+    ``update(task, reward)`` and a :class:`spalp.TaskSpace` ``task_space``; anything else is a
+    ``TypeError`` saying so.
+    """
+    space = getattr(teacher, "task_space", None)
+    if not (
+        isinstance(space, TaskSpace)
+        and callable(getattr(teacher, "sample", None))
+        and callable(getattr(teacher, "update", None))
+    ):
+        shown = repr(teacher)
+        shown = shown if len(shown) <= 200 else shown[:200] + "..."
+        raise TypeError(
+            f"{where}: teacher must be a spalp teacher (a spalp.teachers.Teacher, or anything with "
+            f"sample(), update(task, reward) and a spalp.TaskSpace task_space), got "
+            f"{type(teacher).__name__}: {shown}"
+        )
+    return space
+
+
+def space_mismatch(teacher_space: TaskSpace, env_space: TaskSpace) -> str | None:
+    """How the bounds of two task spaces differ, in words (``None`` if they are equal)."""
+    if teacher_space.dim != env_space.dim:
+        return (
+            f"the teacher's task space has {teacher_space.dim} dimensions "
+            f"{list(teacher_space.names)}, the env's {env_space.dim} {list(env_space.names)}"
+        )
+    differ = []
+    for i in range(teacher_space.dim):
+        ours = (float(teacher_space.low[i]), float(teacher_space.high[i]))
+        theirs = (float(env_space.low[i]), float(env_space.high[i]))
+        if ours != theirs:
+            differ.append(
+                f"dimension {i} ({teacher_space.names[i]}): teacher [{ours[0]!r}, {ours[1]!r}], "
+                f"env [{theirs[0]!r}, {theirs[1]!r}]"
+            )
+    return "; ".join(differ) or None
+
+
 class CurriculumWrapper(gym.Wrapper):
     """Draw each episode's task from ``teacher`` and report the episode's outcome back to it.
 
@@ -77,6 +131,7 @@ class CurriculumWrapper(gym.Wrapper):
 
     def __init__(self, env: gym.Env, teacher: Any):
         super().__init__(env)
+        check_teacher(teacher, "CurriculumWrapper")
         self.teacher = teacher
         self.task_: np.ndarray | None = None
         self.episode_return_ = 0.0
@@ -86,7 +141,7 @@ class CurriculumWrapper(gym.Wrapper):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         """Reset on the teacher's next task; ``options`` must not contain ``"task"``."""
-        options = dict(options or {})
+        options = reset_options(options, "CurriculumWrapper.reset")
         if "task" in options:
             raise ValueError(
                 "CurriculumWrapper chooses the tasks itself; do not pass options['task'] (reset "
@@ -151,14 +206,16 @@ class TaskQueueWrapper(gym.Wrapper):
         discount: float = 1.0,
     ):
         super().__init__(env)
-        if isinstance(discount, bool) or not 0 < float(discount) <= 1:
-            raise ValueError(f"discount must be a number in (0, 1], got {discount!r}")
+        discount = check_value(discount, Field(float, gt=0, le=1), "TaskQueueWrapper discount")
         self.discount = float(discount)
         self._weight = 1.0  # discount**t of the episode's next reward
-        if worker_index is not None and (
-            isinstance(worker_index, bool) or int(worker_index) != worker_index or worker_index < 0
-        ):
-            raise ValueError(f"worker_index must be a non-negative integer, got {worker_index!r}")
+        if worker_index is not None:
+            worker_index = check_int("TaskQueueWrapper worker_index", worker_index, ge=0)
+        if not (task_space is None or isinstance(task_space, TaskSpace)):
+            raise TypeError(
+                f"TaskQueueWrapper task_space must be a spalp.TaskSpace or None, got "
+                f"{type(task_space).__name__}: {task_space!r}"
+            )
         self.task_space = task_space
         self.worker_index = None if worker_index is None else int(worker_index)
         self.queued_task_: np.ndarray | None = None
@@ -205,10 +262,18 @@ class TaskQueueWrapper(gym.Wrapper):
             "queued_task": None if self.queued_task_ is None else self.queued_task_.tolist(),
         }
 
+    def declared_task_space(self) -> TaskSpace | None:
+        """The :class:`spalp.TaskSpace` the wrapped env declares (``None`` if it declares none)."""
+        try:
+            space = self.env.get_wrapper_attr("task_space")
+        except AttributeError:
+            return None
+        return space if isinstance(space, TaskSpace) else None
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        options = dict(options or {})
+        options = reset_options(options, "TaskQueueWrapper.reset")
         if options.get("task") is not None:
             task = np.asarray(options["task"], dtype=np.float64)
         elif self.queued_task_ is not None:
@@ -260,18 +325,40 @@ def tasks_in_flight(
     ``owner`` (the class) and ``kind`` (``"vec env"``, ``"vector env"``) word the errors;
     ``queued_may_be_empty`` admits ``None`` queued tasks (Gymnasium's NEXT_STEP autoreset).
     """
-    def check(task: Any) -> np.ndarray:
-        return space.check(task, what="saved task")
-
-    try:
-        current = [check(t) for t in state["current"]]
-        queued = [None if t is None and queued_may_be_empty else check(t) for t in state["queued"]]
-        n_reported = int(state["n_reported"])
-    except (KeyError, TypeError) as exc:
-        raise ValueError(f"not a {owner} state: {exc!r}") from exc
-    if len(current) != n_envs or len(queued) != n_envs:
+    label = f"{owner} state"
+    if not isinstance(state, Mapping):
         raise ValueError(
-            f"curriculum state holds tasks for {len(current)} workers, this {kind} has "
-            f"{n_envs}; resume with the same n_envs"
+            f"{label} must be a dict with keys {list(_STATE_KEYS)} (from {owner}.state_dict()), "
+            f"got {type(state).__name__}: {state!r}"
         )
+    missing = [k for k in _STATE_KEYS if k not in state]
+    unknown = sorted(str(k) for k in state if k not in _STATE_KEYS)
+    if missing or unknown:
+        raise ValueError(
+            f"not a {label}: it must have exactly the keys {list(_STATE_KEYS)}; missing "
+            f"{missing}, unknown {unknown}"
+        )
+    lists = {}
+    for name in ("current", "queued"):
+        tasks = state[name]
+        if not isinstance(tasks, list | tuple):
+            raise ValueError(
+                f"{label} {name!r} must be a list of tasks (one per worker), got {tasks!r}"
+            )
+        if len(tasks) != n_envs:
+            raise ValueError(
+                f"curriculum state holds tasks for {len(tasks)} workers ({label} {name!r}), this "
+                f"{kind} has {n_envs}; resume with the same n_envs"
+            )
+        lists[name] = tasks
+
+    def check(task: Any, name: str, i: int) -> np.ndarray:
+        return space.check(task, what=f"{label} {name!r} task of worker {i}")
+
+    current = [check(t, "current", i) for i, t in enumerate(lists["current"])]
+    queued = [
+        None if t is None and queued_may_be_empty else check(t, "queued", i)
+        for i, t in enumerate(lists["queued"])
+    ]
+    n_reported = get_int(state, "n_reported", minimum=0, where=label)
     return current, queued, n_reported
