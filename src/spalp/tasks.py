@@ -32,15 +32,18 @@ class TaskSpace:
     ----------
     low, high:
         Lower and upper bounds, array-like of shape ``(d,)`` (a scalar means ``d = 1``).
-        They must be finite and ``low < high`` in every dimension, with a finite width
+        They must be real numbers (strings, bools, ``None`` and complex numbers are refused, not
+        converted), finite and ``low < high`` in every dimension, with a finite width
         ``high - low`` (so tasks map to the unit cube and back without overflow).
     names:
-        Optional names of the ``d`` parameters, used in error messages, plots and tables.
+        Optional names of the ``d`` parameters, used in error messages, plots and tables: a
+        sequence (list, tuple, 1-D array) of ``d`` distinct non-empty strings; a string itself is
+        refused (it is not split into characters).
     """
 
     def __init__(self, low: ArrayLike, high: ArrayLike, names: Sequence[str] | None = None):
-        low_arr = np.atleast_1d(np.asarray(low, dtype=np.float64))
-        high_arr = np.atleast_1d(np.asarray(high, dtype=np.float64))
+        low_arr = np.atleast_1d(_bound_array(low, "low"))
+        high_arr = np.atleast_1d(_bound_array(high, "high"))
         if low_arr.ndim != 1 or high_arr.ndim != 1:
             raise ValueError(
                 f"TaskSpace bounds must be 1-D, got low of shape {low_arr.shape} and high of "
@@ -73,7 +76,7 @@ class TaskSpace:
         if names is None:
             names_t = tuple(f"x{i}" for i in range(low_arr.size))
         else:
-            names_t = tuple(str(n) for n in names)
+            names_t = _check_names(names)
             if len(names_t) != low_arr.size:
                 raise ValueError(
                     f"TaskSpace got {len(names_t)} names for {low_arr.size} dimensions: {names_t}"
@@ -210,17 +213,7 @@ class TaskSpace:
         """``task`` as a new float64 array, if it holds real numbers only: strings, bools,
         complex numbers, ``None``, masked entries and other objects are refused, not converted."""
         try:
-            if isinstance(task, np.ma.MaskedArray) and np.ma.is_masked(task):
-                raise TypeError("masked entries")
-            raw = np.asarray(task)
-            if raw.dtype.kind == "O" and not all(
-                isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
-                for v in raw.ravel().tolist()
-            ):
-                raise TypeError("not all entries are real numbers")
-            if raw.dtype.kind not in "iufO":
-                raise TypeError(f"dtype {raw.dtype} is not a real number type")
-            return np.array(raw, dtype=np.float64)
+            return _real_array(task)
         except (TypeError, ValueError, OverflowError) as exc:
             shown = repr(task)
             shown = shown if len(shown) <= 200 else shown[:200] + "..."
@@ -278,6 +271,60 @@ class TaskSpace:
     def __repr__(self) -> str:
         lo, hi, names = self.low.tolist(), self.high.tolist(), list(self.names)
         return f"TaskSpace(low={lo}, high={hi}, names={names})"
+
+
+def _real_array(value: Any) -> np.ndarray:
+    """``value`` as a new float64 array, if it holds real numbers only; ``TypeError`` (or
+    ``ValueError`` / ``OverflowError`` from numpy) for strings, bools, complex numbers, ``None``,
+    masked entries and other objects, which are refused, not converted."""
+    if isinstance(value, np.ma.MaskedArray) and np.ma.is_masked(value):
+        raise TypeError("masked entries")
+    raw = np.asarray(value)
+    if raw.dtype.kind == "O" and not all(
+        isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+        for v in raw.ravel().tolist()
+    ):
+        raise TypeError("not all entries are real numbers")
+    if raw.dtype.kind not in "iufO":
+        raise TypeError(f"dtype {raw.dtype} is not a real number type")
+    return np.array(raw, dtype=np.float64)
+
+
+def _bound_array(value: Any, which: str) -> np.ndarray:
+    """The bound ``low`` or ``high`` (``which``) as a float64 array of real numbers."""
+    try:
+        return _real_array(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        shown = repr(value)
+        shown = shown if len(shown) <= 200 else shown[:200] + "..."
+        raise ValueError(
+            f"TaskSpace {which} must be a real number or a 1-D sequence of real numbers "
+            f"(not strings, bools or None), got {shown}"
+        ) from exc
+
+
+def _check_names(names: Any) -> tuple[str, ...]:
+    """``names`` as a tuple of distinct non-empty strings (a string itself is refused)."""
+    shown = repr(names)
+    shown = shown if len(shown) <= 200 else shown[:200] + "..."
+    is_sequence = isinstance(names, Sequence) or (
+        isinstance(names, np.ndarray) and names.ndim == 1
+    )
+    if isinstance(names, str | bytes) or not is_sequence:
+        raise ValueError(
+            f"TaskSpace names must be a sequence (list or tuple) of strings, one per dimension, "
+            f"got {shown}"
+        )
+    items = list(names)
+    bad = [n for n in items if not isinstance(n, str) or not n]
+    if bad:
+        raise ValueError(
+            f"TaskSpace names must be non-empty strings, got {bad[0]!r} in {shown}"
+        )
+    repeated = sorted({n for i, n in enumerate(items) if n in items[:i]})
+    if repeated:
+        raise ValueError(f"TaskSpace names must be distinct, got {repeated} repeated in {shown}")
+    return tuple(str(n) for n in items)
 
 
 def _gymnasium_box_class(*, required: bool) -> Any:

@@ -5,6 +5,8 @@ Module-level so that the teacher's constructor stays a list of assignments.
 
 from __future__ import annotations
 
+import math
+import numbers
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -31,6 +33,7 @@ __all__ = [
     "check_memory",
     "check_numpy_backend",
     "check_raw_task_bounds",
+    "check_reward_bound",
     "check_reward_range",
     "warn_small_window",
 ]
@@ -68,19 +71,51 @@ def warn_small_window(fit_rate: int, k_max: int, dim: int) -> None:
         )
 
 
+def _is_real(value: Any) -> bool:
+    """A real number (not a bool, a string or another object that ``float()`` would convert)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def _real(name: str, value: Any, allowed: str) -> float:
+    """``value`` as a float if it is a real number (``ValueError`` saying ``allowed`` if not, or
+    if it is too large for a float)."""
+    try:
+        if _is_real(value):
+            return float(value)
+    except OverflowError:
+        pass
+    raise ValueError(f"{name} must be a real number {allowed}, got {value!r}")
+
+
 def check_fraction(name: str, value: Any) -> float:
-    """``value`` as a float in [0, 1]."""
-    if isinstance(value, bool) or not 0.0 <= float(value) <= 1.0:
+    """``value`` as a float in [0, 1] (a real number: not a bool or a string)."""
+    number = _real(name, value, "in [0, 1]")
+    if not 0.0 <= number <= 1.0:
         raise ValueError(f"{name} must be in [0, 1], got {value!r}")
-    return float(value)
+    return number
+
+
+def _pair(name: str, value: Any, what: str) -> list[Any]:
+    """``value`` as a list of two items: a list, tuple or 1-D array of length 2 (a string, a
+    mapping or a set is refused, not iterated)."""
+    ok = isinstance(value, list | tuple) or (isinstance(value, np.ndarray) and value.ndim == 1)
+    if not ok or len(value) != 2:
+        raise ValueError(f"{name} must be a pair {what}, got {value!r}")
+    return list(value)
 
 
 def check_k_range(k_range: Any) -> tuple[int, int]:
-    """``(min, max)`` numbers of Gaussians, ``1 <= min <= max``."""
-    try:
-        k_lo, k_hi = (int(k) for k in k_range)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"k_range must be a pair (min, max) of integers, got {k_range!r}") from exc
+    """``(min, max)`` numbers of Gaussians, integers with ``1 <= min <= max`` (integral floats
+    such as 3.0 are accepted, as always; 2.7, bools and strings are refused)."""
+    what = "(min, max) of integers with 1 <= min <= max"
+    for k in _pair("k_range", k_range, what):
+        integral = isinstance(k, numbers.Integral) or (
+            _is_real(k) and math.isfinite(k) and float(k).is_integer()
+        )
+        if not _is_real(k) or not integral:
+            raise ValueError(f"k_range must be a pair {what}, got {k_range!r} ({k!r} is not an "
+                             "integer)")  # fmt: skip
+    k_lo, k_hi = (int(k) for k in k_range)
     if not 1 <= k_lo <= k_hi:
         raise ValueError(f"k_range must satisfy 1 <= min <= max, got {k_range!r}")
     return k_lo, k_hi
@@ -103,12 +138,16 @@ def check_numpy_backend(gmm_backend: str, covariance_type: str, n_init: int) -> 
 
 
 def check_em_tolerances(tol: Any, reg_covar: Any) -> tuple[float, float]:
-    """``(tol, reg_covar)`` as floats, ``tol > 0`` and ``reg_covar >= 0``."""
-    if not float(tol) > 0 or not float(reg_covar) >= 0:
+    """``(tol, reg_covar)`` as finite floats, ``tol > 0`` and ``reg_covar >= 0`` (an infinite
+    ``reg_covar`` would make every candidate mixture unusable)."""
+    tol_f = _real("tol", tol, "> 0 (finite)")
+    reg_f = _real("reg_covar", reg_covar, ">= 0 (finite)")
+    if not (0.0 < tol_f < math.inf and 0.0 <= reg_f < math.inf):
         raise ValueError(
-            f"need tol > 0 and reg_covar >= 0, got tol={tol!r}, reg_covar={reg_covar!r}"
+            f"need tol > 0 and reg_covar >= 0, both finite, got tol={tol!r}, "
+            f"reg_covar={reg_covar!r}"
         )
-    return float(tol), float(reg_covar)
+    return tol_f, reg_f
 
 
 def check_raw_task_bounds(task_space: TaskSpace) -> None:
@@ -122,13 +161,20 @@ def check_raw_task_bounds(task_space: TaskSpace) -> None:
 
 
 def check_reward_range(reward_range: Any) -> tuple[float, float] | None:
-    """``(low, high)`` finite with a finite width, or ``None``."""
+    """``(low, high)`` real numbers (not bools or strings), finite with a finite width, or
+    ``None``."""
     if reward_range is None:
         return None
+    what = "(low, high) of finite real numbers"
+    pair = _pair("reward_range", reward_range, what)
+    for v in pair:
+        if not _is_real(v):
+            raise ValueError(f"reward_range must be a pair {what}, got {reward_range!r} ({v!r} "
+                             "is not a real number)")  # fmt: skip
     try:
-        lo, hi = (float(v) for v in reward_range)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"reward_range must be a pair (low, high), got {reward_range!r}") from exc
+        lo, hi = (float(v) for v in pair)
+    except OverflowError as exc:
+        raise ValueError(f"reward_range must be a pair {what}, got {reward_range!r}") from exc
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi and np.isfinite(hi - lo)):
         raise ValueError(
             f"reward_range needs finite low < high with a finite width high - low, "
@@ -155,18 +201,27 @@ def check_memory(memory: Any, grid_cells: Any, region_history: Any) -> tuple[int
 
 
 def _optional_real(name: str, value: Any, low: float, high: float) -> float | None:
-    """``value`` as a float in the open interval ``(low, high)``, or ``None``."""
+    """``value`` as a float in the open interval ``(low, high)``, or ``None``; a real number
+    only (bools, strings and other objects are refused, not converted)."""
     if value is None:
         return None
-    if isinstance(value, bool | str | bytes):
+    if not _is_real(value):
         raise ValueError(f"{name} must be a number in ({low:g}, {high:g}), got {value!r}")
     try:
         number = float(value)
-    except (TypeError, ValueError) as exc:
+    except OverflowError as exc:
         raise ValueError(f"{name} must be a number in ({low:g}, {high:g}), got {value!r}") from exc
     if not low < number < high:
         raise ValueError(f"{name} must be in ({low:g}, {high:g}) (open interval), got {value!r}")
     return number
+
+
+def check_reward_bound(reward_bound: Any) -> float:
+    """SPALP's ``reward_bound``: a real number (not a string or a bool) in (-1, 0)."""
+    bound = _optional_real("reward_bound", reward_bound, -1.0, 0.0)
+    if bound is None:
+        raise ValueError(f"reward_bound must be a number in (-1, 0), got {reward_bound!r}")
+    return bound
 
 
 def check_ladder(

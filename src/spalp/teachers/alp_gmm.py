@@ -39,6 +39,7 @@ from spalp.teachers._alp_params import (
     warn_small_window,
 )
 from spalp.teachers._alp_state import GMM_KEYS, ALPState
+from spalp.teachers._baseline_params import check_flag
 from spalp.teachers._gmm import BACKENDS, COVARIANCE_TYPES, CRITERIA, Mixture, fit_best_mixture
 from spalp.teachers._history import TIE_RULES, EpisodeHistory
 from spalp.teachers._memory import RegionHistory
@@ -165,7 +166,8 @@ class ALPGMM(ALPState, Teacher):
             gmm_backend=(gmm_backend, BACKENDS), out_of_range=(out_of_range, OUT_OF_RANGE),
             nn_ties=(nn_ties, TIE_RULES), alp_scale=(alp_scale, ALP_SCALES),
         )  # fmt: skip
-        check_numpy_backend(gmm_backend, covariance_type, n_init)
+        self.n_init = check_int("n_init", n_init)
+        check_numpy_backend(gmm_backend, covariance_type, self.n_init)
         self.criterion = criterion
         self.covariance_type = covariance_type
         self.gmm_backend = gmm_backend
@@ -174,11 +176,10 @@ class ALPGMM(ALPState, Teacher):
         self.alp_scale = alp_scale
         self.memory = memory
         self.grid_cells, self.region_history = check_memory(memory, grid_cells, region_history)
-        self.n_init = check_int("n_init", n_init)
         self.max_iter = check_int("max_iter", max_iter)
         self.tol, self.reg_covar = check_em_tolerances(tol, reg_covar)
         self.max_history = None if max_history is None else check_int("max_history", max_history)
-        self.normalize_tasks = bool(normalize_tasks)
+        self.normalize_tasks = check_flag("normalize_tasks", normalize_tasks)
         if not self.normalize_tasks:
             check_raw_task_bounds(task_space)
         self.reward_range = check_reward_range(reward_range)

@@ -122,9 +122,9 @@ class CovarGMM(Teacher):
             )
         self.absolute_lp = check_flag("absolute_lp", absolute_lp)
         check_choices(gmm_backend=(gmm_backend, BACKENDS))
-        check_numpy_backend(gmm_backend, "full", n_init)
-        self.gmm_backend = gmm_backend
         self.n_init = check_int("n_init", n_init)
+        check_numpy_backend(gmm_backend, "full", self.n_init)
+        self.gmm_backend = gmm_backend
         self.max_iter = check_int("max_iter", max_iter)
         self.tol = check_real("tol", tol, low=0.0, open_low=True)
         self.reg_covar = check_real("reg_covar", reg_covar, low=0.0)

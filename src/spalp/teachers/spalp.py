@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike
 from scipy.optimize import brentq
 
 from spalp.tasks import TaskSpace
-from spalp.teachers._alp_params import LADDER_FLOOR_DEFAULT, check_ladder
+from spalp.teachers._alp_params import LADDER_FLOOR_DEFAULT, check_ladder, check_reward_bound
 from spalp.teachers._checks import get_bool, get_real
 from spalp.teachers._gmm import Mixture
 from spalp.teachers.alp_gmm import ALPGMM
@@ -153,16 +153,7 @@ class SPALP(ALPGMM):
     ):
         if reward_range is None:
             raise ValueError("SPALP needs reward_range=(low, high) to normalise rewards")
-        try:
-            rb = float(reward_bound)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"reward_bound must be a number in (-1, 0), got {reward_bound!r}"
-            ) from exc
-        if not -1.0 < rb < 0.0:
-            raise ValueError(
-                f"reward_bound must be in (-1, 0) (open interval), got {reward_bound!r}"
-            )
+        rb = check_reward_bound(reward_bound)
         self.reward_bound = rb
         self.ladder_step, self.ladder_factor, self.ladder_floor = check_ladder(
             rb, ladder_step, ladder_factor, ladder_floor
