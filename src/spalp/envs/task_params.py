@@ -69,7 +69,9 @@ class TaskParams(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ``env.unwrapped`` (its attribute must already exist, which catches typos) or a function
         ``f(env.unwrapped, value)`` called with the value as a Python float. ``None`` maps every
         name to the attribute of that name, so ``TaskSpace(..., names=("m", "l"))`` sets
-        Pendulum's ``m`` and ``l``. Every dimension must be mapped, and only those.
+        Pendulum's ``m`` and ``l``. Every dimension must be mapped, and only those, each to a
+        parameter of its own: names must be distinct, and two dimensions setting one attribute
+        (or given one function) are refused.
     default_task:
         The task until one is given, shape ``(d,)``; ``None`` means the centre of the task space
         ``(low + high) / 2``.
@@ -85,8 +87,9 @@ class TaskParams(gym.Wrapper, gym.utils.RecordConstructorArgs):
     naming the value if it is malformed or outside the bounds), applies it to the env (see
     ``apply_at``), and keeps it for later resets; a reset without ``options["task"]`` re-applies the
     last task (the default task before the first). Other option keys go to the wrapped env. The
-    task is applied at resets only, never mid-episode. ``info["task"]`` (float64 array of shape
-    ``(d,)``) reports the task in force from ``reset`` and every ``step``.
+    task is applied at resets only, never mid-episode. ``options`` must be a dict or ``None``.
+    ``info["task"]`` (float64 array of shape ``(d,)``) reports the task in force from ``reset``
+    and every ``step``.
     Setters must set absolute values: they run at every reset.
 
     Attributes

@@ -65,9 +65,10 @@ class SpalpCurriculum(Curriculum):
     - ``sample(k)`` returns a list of ``k`` tasks (arrays of shape ``(d,)``, task units).
     - ``update_on_episode(episode_return, length, task, progress)`` calls
       ``teacher.update(task, episode_return)``: the teacher learns from undiscounted returns (its
-      ``reward_range`` normalises them). ``update_task_progress`` carries no return and is only
-      counted (``completed_tasks``), and step updates are not needed
-      (``requires_step_updates`` is False).
+      ``reward_range`` normalises them). A return that is not a finite real number, or a task
+      outside the teacher's task space, raises ``ValueError`` before anything is recorded.
+      ``update_task_progress`` carries no return and is only counted (``completed_tasks``), and
+      step updates are not needed (``requires_step_updates`` is False).
     - Syllabus's ``CurriculumSyncWrapper`` calls ``sample`` and the updates from its own thread;
       both hold :attr:`lock`, so hold it too when you touch the teacher from elsewhere while that
       thread runs, e.g. ``with curriculum.lock: teacher.save(path)``.

@@ -110,9 +110,12 @@ class CurriculumVectorEnv(VectorWrapper):
         whose every sub-env is wrapped in :class:`TaskQueueWrapper`; worker indices left ``None``
         are set to ``0 .. n_envs - 1`` here.
     teacher:
-        A :class:`spalp.teachers.Teacher`; its ``task_space`` validates every task.
+        A :class:`spalp.teachers.Teacher`; its ``task_space`` validates every task and must have
+        the bounds of the task space each sub-env declares (``ValueError`` naming the bounds
+        that differ, at construction).
     seed:
-        Seed of the first ``reset()`` called without one (sub-env ``i`` gets ``seed + i``).
+        Seed of the first ``reset()`` called without one (sub-env ``i`` gets ``seed + i``): a
+        non-negative integer or ``None``.
 
     Attributes
     ----------
@@ -346,11 +349,11 @@ def _check_workers(base: Any, space: Any) -> None:
     declared = base.call("declared_task_space")
     queues = base.get_attr("task_space")
     for i, (env_space, queue_space) in enumerate(zip(declared, queues, strict=True)):
-        for what, other in (("declares", env_space), ("'s TaskQueueWrapper checks", queue_space)):
+        for what, other in ((" declares", env_space), ("'s TaskQueueWrapper checks", queue_space)):
             problem = None if other is None else space_mismatch(space, other)
             if problem is not None:
                 raise ValueError(
-                    f"the teacher's task space {space!r} differs from the task space sub-env {i} "
+                    f"the teacher's task space {space!r} differs from the task space sub-env {i}"
                     f"{what}, {other!r}: {problem}; build the teacher on the env's task space "
                     "(env.get_wrapper_attr('task_space'))"
                 )
@@ -374,9 +377,9 @@ def make_curriculum_vector_env(
     env:
         A Gymnasium id (made with ``gym.make(env, **env_kwargs)``) or a no-argument factory.
     teacher:
-        The central teacher (main process).
+        The central teacher (main process); its task space must have the env's bounds.
     n_envs:
-        Number of sub-envs (>= 1).
+        Number of sub-envs, an integer >= 1 (not a float, not a bool).
     vectorization:
         ``"sync"`` (``SyncVectorEnv``, all in this process) or ``"async"`` (``AsyncVectorEnv``, one
         process per sub-env).
