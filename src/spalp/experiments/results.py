@@ -30,19 +30,41 @@ from typing import Any
 
 import numpy as np
 
-from spalp.records import find_runs, read_run, write_csv
+from spalp.records import (
+    CURVE,
+    EVALUATION,
+    FAILED,
+    FITS,
+    FORMAT,
+    LATEST,
+    MIXTURES,
+    REEVALUATION,
+    SETTINGS,
+    SPEC,
+    SUMMARY,
+    SWEEP,
+    TEACHER_STATE,
+    TEST_SET,
+    find_runs,
+    read_run,
+    write_csv,
+)
+from spalp.records.runs import TRAIN_SUBDIR
+from spalp.schema import Field, check_value
 
 __all__ = [
     "DEFAULT_BY",
     "HEADLINE_METRICS",
     "aggregate_results",
     "aggregate_rows",
+    "check_outputs",
     "damaged_runs",
     "format_table",
     "headline_metrics",
     "load_results",
     "load_rows",
     "metric_columns",
+    "same_file",
     "summary_rows",
     "write_rows",
 ]
@@ -54,6 +76,18 @@ HEADLINE_METRICS = ("final_mastered", "final_catch_rate_target", "final_catch_ra
 #: Summary keys that are bookkeeping, not metrics.
 _NOT_METRICS = {"episodes", "seed", "kind", "teacher", "labels", "format_version"}
 _CONFIG = {"run", "status", "kind", "env", "teacher", "teacher_name", "seed", "length", "error"}
+#: Summary keys that are labels (strings), not metrics: ``spalp train`` records its student.
+_LABELS = {"algo"}
+#: What every other summary value, a metric, must be (a bool, a string, NaN or inf is not).
+_METRIC = Field(float)
+_LABEL = Field(str)
+#: Files only a run directory holds: one without its spec (config.json / run.json) is damaged.
+_RUN_FILES = (SUMMARY, FAILED, FORMAT)
+#: Files spalp writes in run and sweep directories, which a table file must not overwrite.
+_RECORDS = {SPEC, SETTINGS, SUMMARY, FAILED, FORMAT, SWEEP, CURVE, EVALUATION, REEVALUATION,
+            TEST_SET, FITS, MIXTURES, TEACHER_STATE, LATEST}  # fmt: skip
+#: Numbers at least this large are shown as ``%.4g`` in tables, not as hundreds of digits.
+_LARGE = 1e12
 
 
 # ------------------------------------------------------------------------------ rows
@@ -74,15 +108,51 @@ def _cell(value: Any) -> Any:
 def load_rows(root: str | Path) -> list[dict[str, Any]]:
     """One row per run directory below ``root`` (or ``root`` itself); see the module docstring.
 
+    A directory that holds a run's files (``summary.json``, ``failed.json``, ``format.json``)
+    but neither ``config.json`` nor ``run.json`` is a damaged run, not left out.
     Raises ``ValueError`` when ``root`` is not a directory or holds no run.
     """
     root = Path(root)
     if not root.is_dir():
         raise ValueError(f"{root} is not a directory")
-    rows = [_run_row(root, path) for path in find_runs(root)]
+    runs = find_runs(root)
+    orphans = _orphans(root, runs)
+    # The train/ directory of a sweep run that lost its config.json is part of that run.
+    runs = [p for p in runs if not (p.name == TRAIN_SUBDIR and p.parent in orphans)]
+    rows = [
+        _run_row(root, path) if path not in orphans else _orphan_row(root, path)
+        for path in sorted({*runs, *orphans})
+    ]
     if not rows:
         raise ValueError(f"no run directories (config.json or run.json of a run) under {root}")
     return rows
+
+
+def _orphans(root: Path, runs: Sequence[Path]) -> set[Path]:
+    """Directories with a run's files but no spec, outside every run directory of ``runs``."""
+    known = set(runs)
+    found = {p.parent for name in _RUN_FILES for p in root.rglob(name) if p.is_file()}
+    return {
+        d for d in found - known
+        if not any(parent in known for parent in d.parents)
+    }  # fmt: skip
+
+
+def _orphan_row(root: Path, path: Path) -> dict[str, Any]:
+    held = ", ".join(name for name in _RUN_FILES if (path / name).is_file())
+    present = [path / name for name in (SPEC, SETTINGS) if (path / name).exists()]
+    if present:
+        error = f"{present[0]} is not a file (it holds {held} of a run)"
+    else:
+        error = (
+            f"{path / SPEC} is missing ({path} holds {held} of a run, but no {SPEC} or "
+            f"{SETTINGS} saying what ran there)"
+        )
+    return _damaged(root, path, error)
+
+
+def _damaged(root: Path, path: Path, error: str) -> dict[str, Any]:
+    return {"run": path.relative_to(root).as_posix() or ".", "status": "damaged", "error": error}
 
 
 def _run_row(root: Path, path: Path) -> dict[str, Any]:
@@ -90,29 +160,59 @@ def _run_row(root: Path, path: Path) -> dict[str, Any]:
     try:
         run = read_run(path)
     except (ValueError, TypeError, KeyError) as exc:
-        return {"run": rel, "status": "damaged", "error": str(exc)}
+        return _damaged(root, path, str(exc))
+    except AttributeError as exc:  # a table of the spec that is not a table
+        spec = path / SPEC if (path / SPEC).is_file() else path / SETTINGS
+        return _damaged(root, path, f"{spec} is not a run spec: {exc}")
+    except OSError as exc:
+        return _damaged(root, path, f"{exc.filename or path}: {exc.strerror or exc}")
     row: dict[str, Any] = {
         "run": rel, "status": "unfinished", "kind": run.kind, "env": run.env,
         "teacher": run.teacher, "teacher_name": run.teacher_name, "seed": run.seed,
         "length": run.length, **{k: _cell(v) for k, v in run.options.items()},
     }  # fmt: skip
     if run.summary is not None:
+        try:
+            metrics = _summary_values(run.summary, str(path / SUMMARY))
+        except ValueError as exc:
+            return _damaged(root, path, str(exc))
         row["status"] = "ok"
-        row.update({k: _cell(v) for k, v in run.summary.items() if k not in _NOT_METRICS})
+        row.update(metrics)
     elif run.failed:
         row.update(status="failed", error=run.error)
     return row
 
 
+def _summary_values(summary: dict[str, Any], where: str) -> dict[str, Any]:
+    """The metrics (and labels) of a summary as cells; ``ValueError`` naming ``where`` and the
+    key for a metric that is not a finite number (a bool, a string, NaN, inf)."""
+    out = {}
+    for key, value in summary.items():
+        if key in _NOT_METRICS:
+            continue
+        if key in _LABELS:
+            out[key] = check_value(value, _LABEL, f"{where}: {key}")
+        else:
+            out[key] = float(check_value(value, _METRIC, f"{where}: metric {key}"))
+    return out
+
+
 def summary_rows(summaries: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Rows of finished runs from their ``summary.json`` contents (as a sweep returns them)."""
+    """Rows of finished runs from their ``summary.json`` contents (as a sweep returns them).
+
+    A summary with a metric that is not a finite number gives a damaged row (in no group).
+    """
     rows = []
     for s in summaries:
         labels = s.get("labels") or {}
         teacher = labels.get("teacher", s.get("teacher", ""))
         row = {"status": "ok", "kind": s.get("kind", ""), "env": labels.get("env", ""),
                "teacher": teacher, "seed": s.get("seed")}  # fmt: skip
-        row.update({k: _cell(v) for k, v in s.items() if k not in _NOT_METRICS})
+        run = f"{row['env']}/{teacher}/seed{row['seed']}"
+        try:
+            row.update(_summary_values(s, f"summary of {run}"))
+        except ValueError as exc:
+            row = {"run": run, "status": "damaged", "error": str(exc)}
         rows.append(row)
     return rows
 
@@ -147,10 +247,16 @@ def interval(values: Sequence[float]) -> tuple[float, float, float, float]:
     v = np.asarray([x for x in values if not math.isnan(x)], dtype=np.float64)
     if v.size == 0:
         return (math.nan,) * 4
-    mean = float(v.mean())
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean = float(v.mean())
+        se = float(stats.sem(v)) if v.size > 1 else math.nan
+        if np.isfinite(v).all() and not math.isfinite(mean if v.size < 2 else mean + se):
+            # Finite values near the float limit overflow in the sums: scaled, they do not.
+            scale = float(np.abs(v).max())
+            mean = scale * float((v / scale).mean())
+            se = scale * float(stats.sem(v / scale)) if v.size > 1 else math.nan
     if v.size < 2:
         return mean, math.nan, math.nan, math.nan
-    se = float(stats.sem(v))
     half = float(stats.t.ppf(0.975, v.size - 1) * se)
     return mean, se, mean - half, mean + half
 
@@ -167,7 +273,8 @@ def aggregate_rows(
     """
     usable = [r for r in rows if r.get("status") != "damaged"]
     metrics = list(metrics) if metrics is not None else headline_metrics(usable)
-    _check_columns(usable, by, metrics)
+    if usable:  # with no readable run there is nothing to check against (the table is empty)
+        _check_columns(usable, by, metrics)
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in usable:
         groups.setdefault(tuple(_key(r.get(c)) for c in by), []).append(r)
@@ -219,11 +326,16 @@ def format_table(agg: Sequence[dict[str, Any]], metrics: Sequence[str], by: Sequ
         cells = [str(r[c]) for c in by]
         for m in metrics:
             mean, se = r[f"{m}_mean"], r[f"{m}_se"]
-            se_text = "n/a" if math.isnan(se) else f"{se:.2f}"
-            cells.append("n/a" if math.isnan(mean) else f"{mean:.2f} ± {se_text}")
+            se_text = "n/a" if math.isnan(se) else _number(se)
+            cells.append("n/a" if math.isnan(mean) else f"{_number(mean)} ± {se_text}")
         cells += [str(int(r["n"])), str(int(r["failed"]))]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _number(x: float) -> str:
+    """Two decimals, or four significant digits for huge values (``1e+308``, not 309 digits)."""
+    return f"{x:.2f}" if abs(x) < _LARGE else f"{x:.4g}"
 
 
 def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
@@ -235,6 +347,44 @@ def write_rows(path: str | Path, rows: Sequence[dict[str, Any]]) -> Path:
     for r in rows:
         header += [k for k in r if k not in header]
     return write_csv(path, header, [[r.get(k, "") for k in header] for r in rows])
+
+
+def check_outputs(root: str | Path, rows: Sequence[dict[str, Any]], **paths: Any) -> None:
+    """Refuse table files (``flag=path``, ``None`` for none) that would destroy records:
+    two naming the same file, or one naming an existing file of a run directory in ``rows``
+    (rows of :func:`load_rows` of ``root``). Raises ``ValueError`` naming the flags."""
+    given = [(f"--{flag.replace('_', '-')}", Path(p)) for flag, p in paths.items() if p]
+    for i, (flag, path) in enumerate(given):
+        for other, other_path in given[:i]:
+            if same_file(path, other_path):
+                raise ValueError(
+                    f"{other} {other_path} and {flag} {path} name the same file: one table "
+                    "would overwrite the other; give two different files"
+                )
+    runs = {(Path(root) / r["run"]).resolve() for r in rows if "run" in r}
+    base = Path(root).resolve()
+    for flag, path in given:
+        target = path.resolve()
+        inside = [d for d in target.parents if d in runs]
+        record = target.name in _RECORDS and (inside or base in target.parents)
+        # Below a run directory, only a new file or one of its own (a table) may be written.
+        if target.exists() and (record or any(target.parent != d for d in inside)):
+            raise ValueError(
+                f"{flag} {path} is a record of the runs under {root}; refusing to overwrite it: "
+                "write the table elsewhere"
+            )
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name one file: the same after resolution (``..``, links), or the same
+    existing file (hard links)."""
+    a, b = Path(a), Path(b)
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.samefile(b)
+    except OSError:  # one of them does not exist (yet)
+        return False
 
 
 # ------------------------------------------------------------------------------ pandas
