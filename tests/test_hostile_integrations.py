@@ -103,6 +103,9 @@ def test_vector_env_seed_options_and_env_kwargs_are_checked():
             make_curriculum_vector_env(probe(), teacher(), 1, seed=seed)
     with pytest.raises(TypeError, match=r"env_kwargs must be a dict .* got list: \[1\]"):
         make_curriculum_vector_env("Pendulum-v1", teacher(PENDULUM), 1, env_kwargs=[1])
+    for method in (3, "thread"):
+        with pytest.raises(ValueError, match=rf"start_method must be None or one of .*{method!r}"):
+            make_curriculum_vector_env(probe(), teacher(), 1, start_method=method)
     venv = make_curriculum_vector_env(probe(), teacher(), 1, seed=0)
     with pytest.raises(TypeError, match=r"CurriculumVectorEnv\.reset: options must be a dict"):
         venv.reset(options=[1, 2])
@@ -169,6 +172,12 @@ def test_task_queue_wrapper_arguments():
     assert (queue.worker_index, queue.discount) == (1, 1.0)
     with pytest.raises(TypeError, match=r"TaskQueueWrapper\.reset: options must be a dict"):
         queue.reset(options=[1, 2])
+    checked = TaskQueueWrapper(env, task_space=SPACE)
+    for task in (["1", "1"], [True, False], [9.0, 1.0]):
+        with pytest.raises(ValueError, match=r"TaskQueueWrapper options\['task'\] (must|is)"):
+            checked.reset(options={"task": task})
+    _, info = checked.reset(options={"task": [1.0, 2.0]})
+    np.testing.assert_array_equal(info["task"], [1.0, 2.0])
     wrapper = CurriculumWrapper(EchoTaskEnv(SPACE), teacher())
     with pytest.raises(TypeError, match=r"CurriculumWrapper\.reset: options must be a dict"):
         wrapper.reset(options=("task",))

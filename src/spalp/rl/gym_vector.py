@@ -48,6 +48,7 @@ The format is that of :meth:`spalp.rl.vec.CurriculumVecEnv.state_dict` (plus ``N
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -396,6 +397,12 @@ def make_curriculum_vector_env(
         raise ValueError(f"vectorization must be one of {VECTORIZATIONS}, got {vectorization!r}")
     if not (isinstance(env, str) or callable(env)):
         raise TypeError(f"env must be a Gymnasium id or a factory, got {env!r}")
+    methods = multiprocessing.get_all_start_methods()
+    if start_method is not None and start_method not in methods:
+        raise ValueError(
+            f"make_curriculum_vector_env start_method must be None or one of {methods}, got "
+            f"{start_method!r}"
+        )
     if not (env_kwargs is None or isinstance(env_kwargs, Mapping)):
         raise TypeError(
             f"make_curriculum_vector_env env_kwargs must be a dict of gym.make keyword arguments "

@@ -274,7 +274,9 @@ class TaskQueueWrapper(gym.Wrapper):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         options = reset_options(options, "TaskQueueWrapper.reset")
-        if options.get("task") is not None:
+        if options.get("task") is not None and self.task_space is not None:
+            task = self.task_space.check(options["task"], what="TaskQueueWrapper options['task']")
+        elif options.get("task") is not None:
             task = np.asarray(options["task"], dtype=np.float64)
         elif self.queued_task_ is not None:
             task, self.queued_task_ = self.queued_task_, None
