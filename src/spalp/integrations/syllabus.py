@@ -100,7 +100,7 @@ class SpalpCurriculum(Curriculum):
     # ------------------------------------------------------------------ Syllabus API
     def sample(self, k: int = 1) -> list[np.ndarray]:
         """``k`` tasks from the teacher: a list of arrays of shape ``(d,)`` in task units."""
-        k = check_int("k", k)
+        k = check_int("SpalpCurriculum.sample k", k)
         with self.lock:
             tasks = [self.teacher.sample() for _ in range(k)]
         return [np.asarray(task).astype(self._dtype) for task in tasks]
