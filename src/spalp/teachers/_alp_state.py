@@ -11,8 +11,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from spalp.teachers._checks import get_bool, get_float_array, get_int, get_real, mixture_problem
-from spalp.teachers._gmm import Mixture
+from spalp.teachers._checks import (
+    check_selected_score,
+    get_bool,
+    get_float_array,
+    get_int,
+    get_real,
+    mixture_problem,
+)
+from spalp.teachers._gmm import Mixture, criterion_value
 from spalp.teachers._history import MIN_NEIGHBOURS
 
 if TYPE_CHECKING:
@@ -37,6 +44,7 @@ class ALPState:
         n_gmm_samples_: int
         n_episodes_: int
         criterion: str
+        covariance_type: str
         fit_rate: int
         k_range: tuple[int, int]
         reg_covar: float
@@ -239,3 +247,9 @@ class ALPState:
                     f"the last fit record with a mixture (k = {last[1]:g}, criterion "
                     f"{last[3]!r}) does not describe the saved mixture (k = {self.gmm_.k})"
                 )
+            gmm, rows = self.gmm_, int(min(last[0], self.fit_rate))
+            dim = self.task_space.dim + 1
+            expected = criterion_value(
+                self.criterion, gmm.log_likelihood, rows, gmm.k, dim, self.covariance_type
+            )
+            check_selected_score(gmm.scores, gmm.k, expected, rows)

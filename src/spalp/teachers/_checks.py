@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "check_pcg64_state",
+    "check_selected_score",
     "get_bool",
     "get_float_array",
     "get_int",
@@ -102,6 +104,71 @@ def get_real(values: Mapping[str, Any], name: str, *, where: str = "") -> float:
         return float(value)
     except OverflowError as exc:
         raise ValueError(f"{label} is out of the float range: {value!r}") from exc
+
+
+_PCG64_KEYS = {"bit_generator", "state", "has_uint32", "uinteger"}
+
+
+def check_pcg64_state(state: Any, where: str = "'rng'") -> dict[str, Any]:
+    """``state``, if it is the state of a PCG64 generator as ``bit_generator.state`` gives it.
+
+    The keys are exactly numpy's; ``state`` and ``inc`` are integers in [0, 2**128) and the
+    increment is odd (numpy always makes it so; an even one is no PCG stream); ``has_uint32``
+    is 0 or 1 and ``uinteger`` (the buffered half of a 64-bit draw, kept stale once used, so any
+    value goes with ``has_uint32 = 0``) in [0, 2**32). ``ValueError`` naming the field otherwise.
+    """
+    if not isinstance(state, Mapping) or state.get("bit_generator") != "PCG64":
+        raise ValueError(f"{where} must be the state of a PCG64 generator, got {state!r:.200}")
+    if set(state) != _PCG64_KEYS:
+        raise ValueError(
+            f"{where} must have exactly the keys {sorted(_PCG64_KEYS)}, got {sorted(state)}"
+        )
+    inner = state["state"]
+    if not isinstance(inner, Mapping) or set(inner) != {"state", "inc"}:
+        raise ValueError(
+            f"{where} field 'state' must be an object with the keys 'inc' and 'state', got "
+            f"{inner!r:.200}"
+        )
+
+    def integer(value: Any, label: str, bits: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ValueError(f"{where} field {label!r} must be an integer, got {value!r:.100}")
+        if not 0 <= value < 1 << bits:
+            raise ValueError(f"{where} field {label!r} must be in [0, 2**{bits}), got {value!r}")
+        return int(value)
+
+    integer(inner["state"], "state.state", 128)
+    if integer(inner["inc"], "state.inc", 128) % 2 == 0:
+        raise ValueError(
+            f"{where} field 'state.inc' must be odd (a PCG64 increment), got {inner['inc']!r}"
+        )
+    if integer(state["has_uint32"], "has_uint32", 1) not in (0, 1):  # pragma: no cover
+        raise ValueError(f"{where} field 'has_uint32' must be 0 or 1")
+    integer(state["uinteger"], "uinteger", 32)
+    return dict(state)
+
+
+def check_selected_score(
+    scores: np.ndarray, k: int, expected: float, rows: int, where: str = "array 'gmm_scores'"
+) -> None:
+    """The candidates' ``(k, criterion)`` rows of a saved mixture, as the fit wrote them: in
+    increasing order of k, none with more components than the ``rows`` the fit saw, and the
+    selected candidate's criterion equal to ``expected``, the value its saved log-likelihood
+    gives. (A candidate may be missing: fits leave out the unusable ones.)"""
+    ks = scores[:, 0]
+    if not (np.diff(ks) > 0).all():
+        raise ValueError(f"{where} must list the candidates in increasing k, got {ks.tolist()}")
+    if ks.max() > rows:
+        raise ValueError(
+            f"{where} names a candidate of k = {ks.max():g} components, the fit saw {rows} rows"
+        )
+    got = float(scores[ks == k, 1][0])
+    if got != expected:
+        raise ValueError(
+            f"{where}: the saved mixture's criterion {got!r} (k = {k}) is not the "
+            f"{expected!r} that its log-likelihood (scalar 'gmm_log_likelihood') gives on "
+            f"{rows} rows"
+        )
 
 
 def _covariance_problem(covariances: np.ndarray) -> str | None:

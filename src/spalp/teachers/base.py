@@ -16,6 +16,7 @@ import math
 import os
 import zipfile
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -24,7 +25,7 @@ from numpy.typing import ArrayLike
 
 from spalp._atomic import atomic_write_bytes
 from spalp.tasks import TaskSpace
-from spalp.teachers._checks import get_int
+from spalp.teachers._checks import check_pcg64_state, get_int
 from spalp.teachers.fits import FitListener, FitRecord
 
 __all__ = ["STATE_FORMAT_VERSION", "Teacher", "TeacherStateError", "check_reward"]
@@ -288,9 +289,7 @@ class Teacher(ABC):
     def _restore(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
         """Set the generator, arrays, scalars and episode count of ``meta`` / ``arrays`` and check
         them (raises one of ``_MALFORMED``)."""
-        rng_state = meta["rng"]
-        if not isinstance(rng_state, dict) or rng_state.get("bit_generator") != "PCG64":
-            raise ValueError(f"'rng' must be the state of a PCG64 generator, got {rng_state!r}")
+        rng_state = check_pcg64_state(meta["rng"])
         rng = np.random.default_rng()
         rng.bit_generator.state = rng_state
         if not isinstance(meta["scalars"], dict):
@@ -302,8 +301,18 @@ class Teacher(ABC):
         self.rng_ = rng
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the state to ``path`` (``.npz``) atomically; returns the path written."""
-        path = Path(path)
+        """Write the state to ``path`` (``.npz``) atomically; returns the path written.
+
+        ``ValueError`` for a path that names no file (``""``, ``"."``, ``".."``, a root).
+        """
+        if not isinstance(path, str | os.PathLike):
+            raise TypeError(f"save needs a file path (str or os.PathLike), got {path!r}")
+        given, path = path, Path(path)
+        if path.name in ("", ".", ".."):
+            raise ValueError(
+                f"save needs a file name, got {given!r}: an empty path, '.', '..' or a root "
+                "names no file"
+            )
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
         state = self.state_dict()
@@ -387,6 +396,18 @@ class Teacher(ABC):
 
 def _split_state(state: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """``(meta, arrays)`` of a state dict, decoded; raises TeacherStateError if it is not one."""
+    if not isinstance(state, Mapping):
+        raise TeacherStateError(
+            "not a teacher state: load_state_dict needs a dict {'meta': ..., 'arrays': ...} as "
+            f"state_dict() or Teacher.read_state() return it, got {type(state).__name__} "
+            f"{state!r:.100}"
+        )
+    for key, kind in (("meta", "a dict (JSON object)"), ("arrays", "a dict of numpy arrays")):
+        if key in state and not isinstance(state[key], Mapping):
+            raise TeacherStateError(
+                f"not a teacher state: state[{key!r}] must be {kind}, got "
+                f"{type(state[key]).__name__} {state[key]!r:.100}"
+            )
     try:
         if _depth(state["meta"]) > _MAX_META_DEPTH:
             raise ValueError(f"metadata nested deeper than {_MAX_META_DEPTH} levels")

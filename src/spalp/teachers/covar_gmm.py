@@ -32,8 +32,15 @@ from spalp.teachers._alp_params import (
     check_reward_range,
 )
 from spalp.teachers._baseline_params import check_flag, check_real, scale_reward
-from spalp.teachers._checks import get_bool, get_float_array, get_int, get_real, mixture_problem
-from spalp.teachers._gmm import BACKENDS, Mixture, fit_best_mixture
+from spalp.teachers._checks import (
+    check_selected_score,
+    get_bool,
+    get_float_array,
+    get_int,
+    get_real,
+    mixture_problem,
+)
+from spalp.teachers._gmm import BACKENDS, Mixture, criterion_value, fit_best_mixture
 from spalp.teachers.base import Teacher
 from spalp.teachers.registry import register
 
@@ -393,6 +400,10 @@ class CovarGMM(Teacher):
                  or fits[made[-1], 2] != float(self.gmm_.scores[:, 1].min()))
         ):  # fmt: skip
             raise ValueError("array 'fits': the last fit with a mixture is not the saved mixture")
+        if self.gmm_ is not None:
+            gmm, d = self.gmm_, self.task_space.dim
+            expected = criterion_value("aic", gmm.log_likelihood, rate, gmm.k, d + 2)
+            check_selected_score(gmm.scores, gmm.k, expected, rate)
 
 
 def _fit_column(rewards: np.ndarray) -> np.ndarray:

@@ -368,10 +368,42 @@ class RIAC(Teacher):
                 f"'n_episodes' is {n} but the root holds {root} pairs (expected "
                 f"{min(n, capacity)}{' or fewer' if may_have_dropped else ''})"
             )
-        full = self.max_region_size + (self.n_discard == 0)
+        # A leaf holds at most M pairs, or M + 1 when a failed split drops none or a split may
+        # leave every pair on one side (min_region_size = 0).
+        full = self.max_region_size + (self.n_discard == 0 or self.min_pairs == 0)
         if any(len(tree.buffers[leaf]) > full for leaf in tree.leaves):
             raise ValueError(
                 f"array 'pair_counts': a leaf holds more than {full} pairs, it would have split"
+            )
+        self._check_pair_count(n)
+
+    def _check_pair_count(self, n: int) -> None:
+        """Every episode's pair is in exactly one leaf, or was dropped: ``n_discard`` by each
+        failed split, or (only with a leaf of M + 1 pairs, see above) one by the leaf's FIFO
+        in an update that then tried a split; and each split try abandons at most
+        ``n_split_attempts`` cuts."""
+        tree = self.tree_
+        held = sum(len(tree.buffers[leaf]) for leaf in tree.leaves)
+        n_splits = (tree.n_nodes - 1) // 2
+        tries = self.n_failed_splits_ + n_splits
+        low = held + self.n_failed_splits_ * self.n_discard
+        high = low if self.n_discard and self.min_pairs else low + tries
+        if not low <= n <= high:
+            expected = f"{low}" if low == high else f"between {low} and {high}"
+            raise ValueError(
+                f"'n_episodes' is {n}, but the leaves hold {held} pairs and the "
+                f"{self.n_failed_splits_} failed splits (scalar 'n_failed_splits') dropped "
+                f"{self.n_failed_splits_ * self.n_discard}: n_episodes must be {expected}"
+            )
+        if tries > n:
+            raise ValueError(
+                f"the {n_splits} splits and {self.n_failed_splits_} failed splits (scalar "
+                f"'n_failed_splits') are more split tries than the {n} episodes allow"
+            )
+        if self.n_abandoned_cuts_ > tries * self.n_split_attempts:
+            raise ValueError(
+                f"scalar 'n_abandoned_cuts' is {self.n_abandoned_cuts_}, more than the "
+                f"{tries} split tries of n_split_attempts = {self.n_split_attempts} cuts allow"
             )
 
 
