@@ -481,3 +481,83 @@ def test_issue_11_train_flags():
              "--out", "unused"]
         )  # fmt: skip
     assert code == 2 and "argument --steps: steps must be a positive integer" in err.getvalue()
+
+
+# ---------------------------------------------------------------------- regressions (#19)
+@pytest.mark.parametrize("command", ["toy", "sweep"])
+def test_issue_19_a_config_that_is_a_directory_says_so(tmp_path, command, capsys):
+    folder = tmp_path / "configs"
+    folder.mkdir()
+    argv = [command, "--config", str(folder)] if command == "toy" else [command, str(folder)]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"config file {folder} is a directory, not a config file" in err
+    assert "does not exist" not in err and not (tmp_path / "out").exists()
+
+
+def test_issue_19_config_files_that_are_no_regular_utf8_file(tmp_path):
+    from spalp.schema import load_config as read_config
+
+    with pytest.raises(ValueError, match="/dev/null is not a regular file"):
+        read_config("/dev/null")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        read_config(tmp_path / "missing.toml")
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfeepisodes = 3\n")
+    with pytest.raises(ValueError, match=f"config file {binary} is not UTF-8 text"):
+        read_config(binary)
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "key"),
+    [
+        ("a.json", '{"episodes": 100, "episodes": 200}', "episodes"),
+        ("b.json", '{"env_options": {"cap": 1.0, "cap": 2.0}}', "cap"),
+        ("c.yaml", "episodes: 100\nepisodes: 200\n", "episodes"),
+        ("d.yml", "env_options:\n  cap: 1.0\n  cap: 2.0\n", "cap"),
+    ],
+)
+def test_issue_19_a_key_given_twice_is_refused_not_the_last_one_taken(tmp_path, name, text, key):
+    from spalp.schema import load_config as read_config
+
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(ValueError, match=f"config file {path}: key '{key}' is given twice"):
+        read_config(path)
+
+
+def test_issue_19_yaml_merge_keys_may_still_be_overridden(tmp_path):
+    from spalp.schema import load_config as read_config
+
+    path = tmp_path / "merge.yaml"
+    path.write_text("base: &b {cap: 1.0, threshold: 0.5}\nenv_options: {<<: *b, cap: 2.0}\n")
+    assert read_config(path)["env_options"] == {"cap": 2.0, "threshold": 0.5}
+
+
+def test_issue_19_teacher_options_with_random_name_every_teacher_taking_options(tmp_path):
+    from spalp.teachers import available
+
+    code, err = _toy_cli(tmp_path, 'teacher = "random"\n[teacher_options]\nfit_rate = 100')
+    assert code == 2 and "drop teacher_options" in err
+    others = [name for name in available() if name != "random"]
+    assert f"apply to the teachers that take options ({', '.join(others)})" in err
+
+
+@pytest.mark.parametrize(
+    ("rows", "message"),
+    [
+        (["d2c20", "d2c20"], r"repeat \['d2c20'\]: give each row once; rows: d2-linear-notl"),
+        (["d2c20", "d3c8", "d3c8", "d2c20"], r"repeat \['d2c20', 'd3c8'\]"),
+        (["d9"], r"unknown row\(s\) \['d9'\]; rows: d2-linear-notl, .*d2c20"),
+        ([], r"non-empty list of rows, got \[\]"),
+    ],
+)
+def test_issue_19_beyond_rows_are_distinct_known_rows(tmp_path, capsys, rows, message):
+    from spalp.experiments.beyond import PROTOCOL, only_rows
+
+    with pytest.raises(ValueError, match=message):
+        only_rows(PROTOCOL, rows)
+    if rows:
+        out = tmp_path / "out"
+        assert main(["reproduce", "beyond", "--rows", *rows, "--out", str(out), "--quiet"]) == 2
+        assert "spalp reproduce: error: " in capsys.readouterr().err and not out.exists()

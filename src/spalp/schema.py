@@ -343,14 +343,20 @@ def load_config(path: str | Path) -> dict[str, Any]:
     """Read a TOML / YAML / JSON config file into a dict (by its extension); no validation."""
     path = Path(path)
     if not path.is_file():
+        if path.is_dir():
+            raise ValueError(f"config file {path} is a directory, not a config file ({_FORMATS})")
+        if path.exists():
+            raise ValueError(f"config file {path} is not a regular file ({_FORMATS})")
         raise FileNotFoundError(f"config file {path} does not exist")
     suffix = path.suffix.lower()
     reader = _READERS.get(suffix)
     if reader is None:
-        raise ValueError(
-            f"config file {path}: unknown format {suffix!r}; use .toml, .yaml, .yml or .json"
-        )
-    data = reader(path, path.read_text(encoding="utf-8"))
+        raise ValueError(f"config file {path}: unknown format {suffix!r}; use {_FORMATS}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"config file {path} is not UTF-8 text: {exc}") from None
+    data = reader(path, text)
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -365,9 +371,19 @@ def _read_toml(path: Path, text: str) -> Any:
         raise ValueError(f"config file {path} is not valid TOML: {exc}") from None
 
 
+def _unique_keys(path: Path, pairs: Sequence[tuple[Any, Any]]) -> dict[Any, Any]:
+    """A table of ``pairs``; a key given twice is an error (the second would silently win)."""
+    table: dict[Any, Any] = {}
+    for key, value in pairs:
+        if key in table:
+            raise ValueError(f"config file {path}: key {key!r} is given twice in one table")
+        table[key] = value
+    return table
+
+
 def _read_json(path: Path, text: str) -> Any:
     try:
-        return json.loads(text)
+        return json.loads(text, object_pairs_hook=lambda pairs: _unique_keys(path, pairs))
     except json.JSONDecodeError as exc:
         raise ValueError(f"config file {path} is not valid JSON: {exc}") from None
 
@@ -379,12 +395,27 @@ def _read_yaml(path: Path, text: str) -> Any:
         raise ValueError(
             f"reading {path} needs PyYAML (pip install pyyaml); or use a .toml or .json config"
         ) from None
+    class Loader(yaml.SafeLoader):
+        """The safe loader, refusing a key given twice in one mapping."""
+
+    def mapping(loader: Loader, node: Any) -> dict[Any, Any]:
+        # The mapping's own keys (a key merged in with << may be overridden: not a repeat).
+        own = [(loader.construct_object(k, deep=True), None) for k, _ in node.value
+               if k.tag != "tag:yaml.org,2002:merge"]  # fmt: skip
+        try:
+            _unique_keys(path, own)
+        except TypeError:  # an unhashable key: construct_mapping says where
+            pass
+        return loader.construct_mapping(node, deep=True)
+
+    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=Loader)
     except yaml.YAMLError as exc:
         raise ValueError(f"config file {path} is not valid YAML: {exc}") from None
 
 
+_FORMATS = "a .toml, .yaml, .yml or .json file"
 _READERS: dict[str, Callable[[Path, str], Any]] = {
     ".toml": _read_toml,
     ".json": _read_json,

@@ -112,10 +112,20 @@ QUICK_PROTOCOL = Protocol(
 
 
 def only_rows(p: Protocol, rows: Sequence[str]) -> Protocol:
-    """``p`` restricted to ``rows`` (``ValueError`` naming an unknown row and the known ones)."""
-    unknown = [r for r in rows if r not in p.configs]
+    """``p`` restricted to ``rows`` (``ValueError`` naming an unknown or repeated row, or no
+    row, and the known ones)."""
+    known = ", ".join(p.configs)
+    if isinstance(rows, str) or not isinstance(rows, Sequence) or not rows:
+        raise ValueError(f"rows (--rows) must be a non-empty list of rows, got {rows!r}; "
+                         f"rows: {known}")  # fmt: skip
+    unknown = [r for r in rows if not isinstance(r, str) or r not in p.configs]
     if unknown:
-        raise ValueError(f"unknown row(s) {unknown}; rows: {', '.join(p.configs)}")
+        raise ValueError(f"unknown row(s) {unknown}; rows: {known}")
+    repeated = sorted({r for i, r in enumerate(rows) if r in rows[:i]})
+    if repeated:
+        raise ValueError(
+            f"rows (--rows) {list(rows)} repeat {repeated}: give each row once; rows: {known}"
+        )
     configs = {r: p.configs[r] for r in rows}
     return Protocol(p.variants, configs, p.tuning_seeds, p.heldout_seeds, p.episodes)
 

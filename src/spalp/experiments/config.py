@@ -253,9 +253,12 @@ def _check_teacher_keys(cfg: ToyConfig) -> None:
             f"{teachers!r} ({cfg.name('teacher')}): add spalp or drop reward_bound"
         )
     if cfg["teacher_options"] and teachers == ["random"]:
+        from spalp.teachers import available
+
+        others = ", ".join(t for t in available() if t != "random")
         raise ValueError(
-            f"{cfg.name('teacher_options')} apply to alp-gmm and spalp, and teacher is "
-            f"['random'] ({cfg.name('teacher')}): drop teacher_options"
+            f"{cfg.name('teacher_options')} apply to the teachers that take options ({others}), "
+            f"and teacher is ['random'] ({cfg.name('teacher')}): drop teacher_options"
         )
     options = cfg["teacher_options"]
     for key in options:
