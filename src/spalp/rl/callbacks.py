@@ -5,6 +5,9 @@
 - :class:`CurriculumCheckpointCallback`: model, teacher state and curriculum state (tasks in flight,
   step counter) with the same step number in their file names; ``latest.json`` is written last and
   names the newest complete checkpoint.
+- :class:`RolloutCheckpointCallback`: takes an on-policy student's (PPO's) checkpoint after each
+  evaluation where nothing is in flight: at the end of the rollout (the rollout saved with it,
+  before the update it feeds), or at the end of training.
 - :class:`TestSetEvalCallback`: evaluates the policy on a fixed test set every ``eval_every`` env
   steps, logs the result's scalars (``eval/percent_mastered`` for the walker,
   ``eval/catch_rate_target`` ... for ball catching), appends the CSV row and then triggers its
@@ -24,7 +27,8 @@ from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
-from spalp.records import LATEST, FitLog, checkpoint_file, checkpoint_steps, read_json, write_json
+from spalp.records import LATEST, FitLog, checkpoint_file, checkpoint_steps, write_json, write_npz
+from spalp.rl.checkpoints import env_states_array, latest_checkpoint, student_state
 from spalp.rl.evaluation import EvaluationLog, EvaluationResult, RateLog, SuccessEvaluation
 from spalp.teachers import FitRecord, Teacher
 
@@ -34,28 +38,16 @@ if TYPE_CHECKING:
 __all__ = [
     "CurriculumCheckpointCallback",
     "FitLogCallback",
+    "RolloutCheckpointCallback",
     "TeacherLoggerCallback",
     "TestSetEvalCallback",
     "TrainingProgressCallback",
     "latest_checkpoint",
 ]
 
-
-
-def latest_checkpoint(save_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
-    """The newest complete checkpoint's state (``None`` if there is none); paths are absolute."""
-    save_dir = Path(save_dir)
-    latest = save_dir / LATEST
-    if not latest.is_file():
-        return None
-    pointer = read_json(latest)
-    state = read_json(save_dir / pointer["state"])
-    for key in ("model", "teacher", "replay_buffer", "vecnormalize"):
-        if state.get(key):
-            state[key] = str(save_dir / state[key])
-            if not Path(state[key]).is_file():
-                raise FileNotFoundError(f"checkpoint file {state[key]} is missing")
-    return state
+def _part_name(kind: str, step: int) -> str:
+    """File name of an on-policy checkpoint part: ``student_<step>.npz``, ``envs_<step>.npz``."""
+    return f"{kind}_{int(step)}.npz"
 
 
 class TeacherLoggerCallback(BaseCallback):
@@ -124,6 +116,11 @@ class CurriculumCheckpointCallback(BaseCallback):
         Keep only the newest ``keep_models`` model files (0 keeps all); teacher states are all kept.
     save_replay_buffer:
         Also save the replay buffer (large: about 0.4 GB per million walker transitions).
+    save_student_state:
+        Also save ``student_<step>.npz`` (the global random streams and, when :meth:`save` is
+        told so, the rollout awaiting its update; :func:`spalp.rl.checkpoints.student_state`) and
+        ``envs_<step>.npz`` (the env workers mid-episode, when they can be pickled with their
+        state): what an on-policy student needs to go on bit for bit. Only the newest is kept.
     extra:
         JSON-able data stored in every state file.
     """
@@ -137,6 +134,7 @@ class CurriculumCheckpointCallback(BaseCallback):
         save_freq: int | None = None,
         keep_models: int = 0,
         save_replay_buffer: bool = False,
+        save_student_state: bool = False,
         extra: dict[str, Any] | None = None,
     ):
         super().__init__()
@@ -146,6 +144,7 @@ class CurriculumCheckpointCallback(BaseCallback):
         self.teacher, self.curriculum = teacher, curriculum
         self.save_freq, self.keep_models = save_freq, int(keep_models)
         self.save_replay_buffer = save_replay_buffer
+        self.save_student_state = save_student_state
         self.extra = dict(extra or {})
         self.last_saved_step: int | None = None
 
@@ -160,8 +159,12 @@ class CurriculumCheckpointCallback(BaseCallback):
                 self.save(n)
         return True
 
-    def save(self, step: int) -> Path:
-        """Write a checkpoint at env step ``step``; returns the state file's path."""
+    def save(self, step: int, *, rollout_pending: bool = False) -> Path:
+        """Write a checkpoint at env step ``step``; returns the state file's path.
+
+        ``rollout_pending``: the model's rollout buffer holds a rollout not yet trained on (saved
+        in ``student_<step>.npz``; only with ``save_student_state``).
+        """
         d = self.save_dir
         d.mkdir(parents=True, exist_ok=True)
         model_name, teacher_name = checkpoint_file("model", step), checkpoint_file("teacher", step)
@@ -172,12 +175,22 @@ class CurriculumCheckpointCallback(BaseCallback):
             buffer_name = checkpoint_file("replay_buffer", step)
             self.model.save_replay_buffer(d / buffer_name)
         normalize_name = self._save_vec_normalize(d, step)
+        student_name = envs_name = None
+        if self.save_student_state:
+            student_name = _part_name("student", step)
+            write_npz(d / student_name, student_state(self.model, rollout_pending=rollout_pending))
+            workers = self.curriculum.worker_states() if self.curriculum is not None else None
+            if workers is not None:
+                envs_name = _part_name("envs", step)
+                write_npz(d / envs_name, env_states_array(workers))
         state = {
             "step": int(step),
             "model": model_name,
             "teacher": teacher_name,
             "replay_buffer": buffer_name,
             "vecnormalize": normalize_name,
+            "student": student_name,
+            "envs": envs_name,
             "teacher_episodes": int(self.teacher.n_episodes_),
             "curriculum": self.curriculum.state_dict() if self.curriculum is not None else None,
             **self.extra,
@@ -210,6 +223,59 @@ class CurriculumCheckpointCallback(BaseCallback):
             for s, p in checkpoint_steps(self.save_dir, kind):
                 if s != step:
                     p.unlink(missing_ok=True)
+        for kind in ("student", "envs"):
+            for p in self.save_dir.glob(f"{kind}_*.npz"):
+                if p.name != _part_name(kind, step):
+                    p.unlink(missing_ok=True)
+
+
+class RolloutCheckpointCallback(BaseCallback):
+    """Checkpoints of an on-policy student (PPO), taken where nothing is in flight.
+
+    SB3's PPO evaluates (``on_step``, through :class:`TestSetEvalCallback`) in the middle of
+    collecting a rollout: the last transition is not yet stored, the update it feeds not yet
+    made. A checkpoint taken there loses the rollout. This callback takes the checkpoint of an
+    evaluation at the end of its rollout instead (``on_rollout_end``: the buffer full, its
+    advantages computed, the policy still the one evaluated), with the rollout and the random
+    streams (``student_<step>.npz``) and the env workers (``envs_<step>.npz``); a resumed run
+    makes the update first and then collects on. An evaluation at the end of training
+    (after the last update) is checkpointed at ``on_training_end``, with no rollout pending.
+
+    Parameters
+    ----------
+    checkpoint:
+        The :class:`CurriculumCheckpointCallback` writing the files (``save_student_state=True``).
+    evaluation:
+        The :class:`TestSetEvalCallback` (its ``last_step`` says when it last evaluated).
+    saved_step:
+        Step of the newest checkpoint already written (a resumed run's start, 0 for a new one).
+    """
+
+    def __init__(
+        self,
+        checkpoint: CurriculumCheckpointCallback,
+        evaluation: TestSetEvalCallback,
+        saved_step: int = 0,
+    ):
+        super().__init__()
+        self.checkpoint, self.evaluation, self.saved_step = checkpoint, evaluation, int(saved_step)
+
+    def _init_callback(self) -> None:
+        self.checkpoint.init_callback(self.model)
+
+    def _save(self, rollout_pending: bool) -> None:
+        if self.evaluation.last_step > self.saved_step:
+            self.checkpoint.save(self.num_timesteps, rollout_pending=rollout_pending)
+            self.saved_step = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self._save(rollout_pending=True)
+
+    def _on_training_end(self) -> None:
+        self._save(rollout_pending=False)
 
 
 class TestSetEvalCallback(EventCallback):

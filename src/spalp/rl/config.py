@@ -90,12 +90,17 @@ __all__ = [
     "SAC_DEFAULTS",
     "SCHEMA",
     "TRAIN_ARGS",
+    "VEC_ENV_KINDS",
+    "check_student_sections",
+    "config_source",
     "load_config",
     "resolve_config",
 ]
 
 #: The students ``spalp train --algo`` trains (Stable-Baselines3 algorithms).
 ALGOS = ("sac", "ppo")
+#: The kinds of vectorised env ``spalp train --vec-env`` takes (see :mod:`spalp.rl.vec`).
+VEC_ENV_KINDS = ("dummy", "subproc")
 
 #: SAC settings: the closest SB3 equivalents of the ALP-GMM paper's Spinning Up SAC
 #: (shared/reference/stump-tracks.md).
@@ -218,6 +223,27 @@ TRAIN_ARGS: dict[str, Field] = {
 }
 
 
+def config_source(source: str | os.PathLike[str] | Mapping[str, Any] | None) -> str:
+    """Where a config came from, in words: ``config file x.toml``, ``training config``."""
+    if source is None:
+        return "no config"
+    return "training config" if isinstance(source, Mapping) else f"config file {Path(source)}"
+
+
+def check_student_sections(user: Mapping[str, Any], algo: str, *, where: str) -> None:
+    """``ValueError`` for a learner's section (``[sac]``, ``[ppo]``) in a run of another one.
+
+    Both sections resolve to defaults in every run, but settings given for a student the run
+    does not train would silently do nothing.
+    """
+    for section in ALGOS:
+        if section != algo and section in user:
+            raise ValueError(
+                f"{where}: [{section}] sets the {section} student, but this run trains {algo} "
+                f"(--algo); remove the [{section}] section or train with --algo {section}"
+            )
+
+
 def load_config(source: str | os.PathLike[str] | Mapping[str, Any] | None) -> dict[str, Any]:
     """Read and validate a config (file path or mapping); returns the user's sections only."""
     if source is None:
@@ -230,7 +256,7 @@ def load_config(source: str | os.PathLike[str] | Mapping[str, Any] | None) -> di
         if not path.is_file():
             raise FileNotFoundError(f"config file {path} does not exist")
         data = read_config_file(path)
-        where = f"config file {path}"
+        where = config_source(path)
     validate_config(data, where=where)
     return data
 

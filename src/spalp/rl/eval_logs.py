@@ -43,17 +43,42 @@ class _CsvLog:
         if not self.path.exists():
             return []
         with self.path.open(newline="", encoding="utf-8") as f:
-            reader = csv.DictReader(f)
-            if reader.fieldnames != self.columns:
+            try:
+                reader = csv.DictReader(f)
+                if reader.fieldnames is None:
+                    raise ValueError(f"{self.path} is empty (no header row); the file is damaged")
+                if reader.fieldnames != self.columns:
+                    raise ValueError(
+                        f"{self.path} has columns {reader.fieldnames}, expected {self._layout()}"
+                    )
+                return [self._parse(row, reader.line_num) for row in reader]
+            except (UnicodeDecodeError, csv.Error) as exc:
+                raise ValueError(f"{self.path} is not a CSV text file ({exc})") from None
+
+    def _parse(self, row: dict[str | None, str | list[str] | None], line: int) -> Row:
+        """One CSV row as numbers (``ValueError`` naming the file and line when it is damaged)."""
+        if None in row or any(v is None for v in row.values()):
+            raise ValueError(
+                f"{self.path} line {line}: the row does not have the header's "
+                f"{len(self.columns)} fields; the file is damaged"
+            )
+        parsed: Row = {}
+        for key, value in row.items():
+            try:
+                parsed[str(key)] = float(value)  # type: ignore[arg-type]
+            except ValueError:
                 raise ValueError(
-                    f"{self.path} has columns {reader.fieldnames}, expected {self._layout()}"
-                )
-            out: list[Row] = []
-            for row in reader:
-                parsed: Row = {k: float(v) for k, v in row.items()}
-                parsed["step"] = int(parsed["step"])
-                out.append(parsed)
-        return out
+                    f"{self.path} line {line}: {key} = {value!r} is not a number; the file is "
+                    "damaged"
+                ) from None
+        step = parsed["step"]
+        if not (step.is_integer() and step >= 0):
+            raise ValueError(
+                f"{self.path} line {line}: step = {row['step']!r} is not an env step count; the "
+                "file is damaged"
+            )
+        parsed["step"] = int(step)
+        return parsed
 
     def _write(self, rows: list[Row]) -> None:
         buf = io.StringIO()

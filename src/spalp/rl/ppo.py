@@ -2,9 +2,12 @@
 
 PPO collects ``n_steps`` env steps per worker, then runs ``n_epochs`` passes of minibatches of
 ``batch_size`` transitions (the point mass's reference: 2048 steps, 8 epochs of 32 minibatches).
-The curriculum vec env is the same as SAC's (:mod:`spalp.rl.vec`); PPO has no replay buffer, so
-a checkpoint is the model, the teacher and the tasks in flight. A resumed run starts a fresh
-rollout (the partial rollout of the killed process is lost, as SB3 starts one per ``learn``).
+The curriculum vec env is the same as SAC's (:mod:`spalp.rl.vec`). PPO has no replay buffer; its
+checkpoints are taken at the end of a rollout, before the update (see
+:class:`spalp.rl.callbacks.RolloutCheckpointCallback`): the model, the teacher, the tasks in
+flight, the rollout and the random streams (``student_<step>.npz``) and the env workers
+mid-episode (``envs_<step>.npz``). A resumed run makes the pending update, then collects on from
+the saved observations: it goes on bit for bit like the uninterrupted run (on CPU).
 """
 
 from __future__ import annotations
@@ -58,9 +61,17 @@ def new_model(
 
 
 def load_model(checkpoint: dict[str, Any], venv: VecEnv, cfg: dict[str, Any]) -> PPO:
-    """The checkpoint's PPO on ``venv`` (``_last_obs`` dropped: ``learn`` resets the envs)."""
+    """The checkpoint's PPO on ``venv``.
+
+    With the env workers saved (``checkpoint["envs"]``, ``venv`` rebuilt from them) the model
+    keeps its last observations and goes on without a reset; otherwise they are dropped and
+    ``learn`` resets the envs (restarting the tasks in flight).
+    """
     from stable_baselines3 import PPO
 
+    if checkpoint.get("envs"):
+        return PPO.load(checkpoint["model"], env=venv, device=cfg["ppo"]["device"],
+                        force_reset=False)  # fmt: skip
     return PPO.load(checkpoint["model"], env=venv, device=cfg["ppo"]["device"],
                     custom_objects={"_last_obs": None})  # fmt: skip
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from spalp.records import read_json
-from spalp.rl.config import load_config, resolve_config
+from spalp.rl.config import check_student_sections, config_source, load_config, resolve_config
 from spalp.rl.profiles import TrainingProfile
 from spalp.rl.run_files import CKPT_DIR, RUN_FILE
 
@@ -44,11 +44,20 @@ class RunPlan:
         The resolved config (defaults < profile < user), see :func:`spalp.rl.config.resolve_config`.
     checkpoint:
         The newest complete checkpoint's state to resume from, or ``None`` (a fresh start).
+    source:
+        Where the user's config came from, in words (``config file x.toml``).
     """
 
     settings: dict[str, Any]
     cfg: dict[str, dict[str, Any]]
     checkpoint: dict[str, Any] | None
+    source: str = "no config"
+
+    def device_source(self, algo: str) -> str:
+        """Where ``cfg[algo]["device"]`` came from, in words (for error messages)."""
+        if "device" in self.settings["config"].get(algo, {}):
+            return f"[{algo}] device of {self.source}"
+        return f"the default [{algo}] device"
 
     @property
     def start(self) -> int:
@@ -68,11 +77,19 @@ def plan_run(
     config: Config,
     resume: bool,
     algo: str = "sac",
+    eval_every: int | None = None,
 ) -> RunPlan:
-    """Check the session against ``run_dir`` (``ValueError`` if refused) and resolve its config."""
-    from spalp.rl.callbacks import latest_checkpoint
+    """Check the session against ``run_dir`` (``ValueError`` if refused) and resolve its config.
+
+    Imports neither torch nor Stable-Baselines3. ``eval_every`` (when given) must be the run's
+    on resume: the checkpoints and evaluation rows already there follow it.
+    """
+    from spalp.rl.checkpoints import latest_checkpoint
 
     user_cfg = load_config(config)
+    source = config_source(config)
+    if config is not None:
+        check_student_sections(user_cfg, algo, where=source)
     settings = {
         "env": profile.name,
         "algo": algo,
@@ -84,7 +101,9 @@ def plan_run(
     }
     checkpoint = None
     if resume:
-        _check_resumable(run_dir, settings, keep_config=config is None)
+        _check_resumable(run_dir, settings, keep_config=config is None, eval_every=eval_every)
+        if config is None:
+            source = f"the run's config ({run_dir / RUN_FILE})"
         checkpoint = latest_checkpoint(run_dir / CKPT_DIR)
         if checkpoint is not None and steps < int(checkpoint["step"]):
             raise ValueError(
@@ -98,17 +117,25 @@ def plan_run(
             "choose another output directory"
         )
     cfg = resolve_config(profile.sac, settings["config"], profile.ppo)
-    return RunPlan(settings, cfg, checkpoint)
+    return RunPlan(settings, cfg, checkpoint, source)
 
 
-def _check_resumable(run_dir: Path, settings: dict[str, Any], *, keep_config: bool) -> None:
-    """Compare ``settings`` with ``run.json``'s; ``keep_config`` takes the stored config first."""
+def _check_resumable(
+    run_dir: Path, settings: dict[str, Any], *, keep_config: bool, eval_every: int | None
+) -> None:
+    """Compare ``settings`` (and ``eval_every``) with ``run.json``'s; ``keep_config`` takes the
+    stored config first."""
     run_file = run_dir / RUN_FILE
     if not run_file.is_file():
         raise ValueError(f"cannot resume: {run_dir} holds no run ({RUN_FILE} missing)")
     stored = read_json(run_file)
+    if not isinstance(stored, dict) or not isinstance(stored.get("config", {}), dict):
+        raise ValueError(
+            f"{run_file} must hold a JSON object with a 'config' object (the run's settings); "
+            "it is damaged"
+        )
     if keep_config:
-        settings["config"] = stored["config"]
+        settings["config"] = stored.get("config", {})
     for key in FIXED_ON_RESUME:
         before = stored_setting(stored, key)
         if before != settings[key]:
@@ -116,3 +143,9 @@ def _check_resumable(run_dir: Path, settings: dict[str, Any], *, keep_config: bo
                 f"cannot resume {run_dir} with {key} = {settings[key]!r}: the run was started "
                 f"with {before!r}"
             )
+    before = stored.get("eval_every")
+    if eval_every is not None and before is not None and before != eval_every:
+        raise ValueError(
+            f"cannot resume {run_dir} with eval_every = {eval_every} (--eval-every): the run "
+            f"evaluates and checkpoints every {before!r} steps; pass --eval-every {before!r}"
+        )

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["STUDENTS", "Student", "get_student", "predictor"]
+__all__ = ["STUDENTS", "Student", "check_device", "get_student", "predictor"]
 
 
 @dataclass(frozen=True)
@@ -88,3 +88,36 @@ def predictor(
         if type(model).__name__ == student.sb3_class:
             return student.sample(model, rng)
     raise ValueError(f"no registered student trains {type(model).__name__} models")
+
+
+def check_device(device: str, where: str) -> None:
+    """``ValueError`` unless torch can use ``device`` (``"auto"``: SB3 picks one that works).
+
+    ``where`` says where the setting came from (``[ppo] device of config file x.toml``).
+    Imports torch: call it once the cheaper checks have passed.
+    """
+    import torch
+
+    if device == "auto":
+        return
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, ValueError, TypeError) as exc:
+        raise ValueError(f"device {device!r} from {where} is not a torch device: {exc}") from None
+    reason = None
+    if dev.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            reason = "torch finds no CUDA device on this machine"
+        elif dev.index is not None and dev.index >= count:
+            reason = f"torch finds {count} CUDA device(s), cuda:0 to cuda:{count - 1}"
+    elif dev.type == "mps":
+        if not torch.backends.mps.is_available():
+            reason = "torch finds no MPS device on this machine"
+    elif dev.type != "cpu":
+        try:
+            torch.empty(1, device=dev)
+        except (RuntimeError, AssertionError, ValueError) as exc:
+            reason = str(exc)
+    if reason is not None:
+        raise ValueError(f"device {device} from {where} is not available: {reason}")

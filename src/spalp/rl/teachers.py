@@ -67,5 +67,18 @@ def start_teacher(
 ) -> Teacher:
     """The checkpoint's teacher (restored bit for bit), or a new one when ``checkpoint`` is None."""
     if checkpoint is not None:
-        return Teacher.load(checkpoint["teacher"])
+        teacher = Teacher.load(checkpoint["teacher"])  # ValueError naming a damaged file
+        if teacher.name != name or teacher.task_space != profile.task_space:
+            raise ValueError(
+                f"checkpoint file {checkpoint['teacher']} holds a {teacher.name!r} teacher over "
+                f"{teacher.task_space}, the run trains {name!r} over {profile.task_space}; the "
+                "checkpoint does not belong to this run"
+            )
+        if teacher.n_episodes_ != checkpoint["teacher_episodes"]:
+            raise ValueError(
+                f"checkpoint file {checkpoint['teacher']} holds a teacher after "
+                f"{teacher.n_episodes_} episodes, {checkpoint.get('state_file', 'its state file')} "
+                f"says {checkpoint['teacher_episodes']}; the checkpoint is damaged"
+            )
+        return teacher
     return make_teacher(profile, name, options, seed)

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from spalp.records import SUMMARY, evaluation_metrics, teacher_label, write_format, write_json
-from spalp.rl.config import TRAIN_ARGS
+from spalp.rl.config import TRAIN_ARGS, VEC_ENV_KINDS
 from spalp.rl.environment import check_env, env_kwargs
 from spalp.rl.eval_logs import EvaluationLog, RateLog
 from spalp.rl.evaluator import Evaluator
@@ -167,14 +167,13 @@ def train(
     )  # fmt: skip
     teacher_key = get_class(teacher_name).name  # canonical name; ValueError if unknown
     run_dir = Path(out)
-    with run_lock(run_dir, resume=resume), using_torch_threads(session.torch_threads):
+    with run_lock(run_dir, resume=resume):
         return _train_locked(profile, teacher_key, run_dir, session)
 
 
 def _check_session(**kwargs: Any) -> _Session:
     """Validate :func:`train`'s arguments with the shared schema (``ValueError`` naming the key)."""
     from spalp.rl.students import get_student
-    from spalp.rl.vec import VEC_ENV_KINDS
 
     get_student(kwargs["algo"])  # ValueError naming the students
     for key in ("steps", "eval_every", "n_envs", "seed"):
@@ -188,11 +187,20 @@ def _check_session(**kwargs: Any) -> _Session:
 def _train_locked(
     profile: TrainingProfile, teacher_key: str, run_dir: Path, session: _Session
 ) -> Path:
-    """The body of :func:`train`, run while this process holds the run directory's lock."""
+    """The body of :func:`train`, run while this process holds the run directory's lock.
+
+    Everything is checked before anything in ``run_dir`` is written: the arguments and the
+    config (before torch and Stable-Baselines3 are imported), then every file a resume reads
+    (the checkpoint's model, teacher, student state and env workers, ``evaluation.csv``, the fit
+    log). A refused session leaves the run directory as it was.
+    """
+    from spalp.rl.students import check_device
+
     s = session
     plan = plan_run(
         profile, teacher_key, run_dir, steps=s.steps, n_envs=s.n_envs, seed=s.seed,
         reward_bound=s.reward_bound, config=s.config, resume=s.resume, algo=s.algo,
+        eval_every=s.eval_every,
     )  # fmt: skip
     _check_student_config(s.algo, plan.cfg)
     options = teacher_options(profile, teacher_key, s.reward_bound, plan.cfg)
@@ -200,15 +208,23 @@ def _train_locked(
     max_episode_steps = check_env(profile, plan.cfg)
     # Build the teacher before writing anything, so that bad options leave no half-made run.
     teacher = start_teacher(profile, teacher_key, options, s.seed, plan.checkpoint)
+    log = evaluator.log(run_dir / EVAL_FILE)  # reads and checks the rows already there
+    check_device(plan.cfg[s.algo]["device"], plan.device_source(s.algo))  # imports torch
     learning_starts = plan.cfg["sac"]["learning_starts"] if s.algo == "sac" else None
     warn_futile_settings(
         steps=s.steps, start=plan.start, n_envs=s.n_envs, teacher=teacher,
         learning_starts=learning_starts, max_episode_steps=max_episode_steps,
     )  # fmt: skip
-    _write_run_file(run_dir, profile, plan, options, s)
-    evaluator.write_record(run_dir)
-    log = evaluator.log(run_dir / EVAL_FILE)
-    _learn(profile, run_dir, plan, teacher, evaluator, log, s)
+    with using_torch_threads(s.torch_threads):
+        student = _open_student(profile, plan, teacher, s)
+        try:
+            callbacks = _callbacks(run_dir, plan, teacher, student, evaluator, log, s)
+            # Everything is read and checked: from here on the run directory changes.
+            _write_run_file(run_dir, profile, plan, options, s)
+            evaluator.write_record(run_dir)
+            _learn(run_dir, plan, student, log, callbacks, s)
+        finally:
+            student.venv.close()
     _write_summary(run_dir, profile, teacher_key, options, s)
     return run_dir
 
@@ -266,100 +282,157 @@ def _write_run_file(
     )
 
 
-def _learn(
-    profile: TrainingProfile,
-    run_dir: Path,
-    plan: RunPlan,
-    teacher: Teacher,
-    evaluator: Evaluator,
-    log: EvaluationLog | RateLog,
-    s: _Session,
-) -> None:
-    """Make the curriculum vec env and the student, then train up to ``s.steps`` env steps."""
+@dataclass
+class _OpenStudent:
+    """The student of a session: its vec env, its model and where it starts.
+
+    ``state``: the checkpoint's ``student_<step>.npz`` (random streams, pending rollout) when
+    there is one, checked against ``model``.
+    """
+
+    venv: CurriculumVecEnv
+    model: BaseAlgorithm
+    start: int
+    state: dict[str, Any] | None
+
+
+def _open_student(
+    profile: TrainingProfile, plan: RunPlan, teacher: Teacher, s: _Session
+) -> _OpenStudent:
+    """The curriculum vec env and the student (new, or the checkpoint's), all files checked.
+
+    Writes nothing. A checkpoint with the env workers' state (``envs_<step>.npz``) rebuilds the
+    workers mid-episode; without it the interrupted episodes restart on their tasks.
+    """
+    from spalp.rl.checkpoints import read_env_states, read_student_state
+    from spalp.rl.students import get_student
     from spalp.rl.vec import make_curriculum_vec_env
 
+    ckpt = plan.checkpoint
+    workers = None
+    if ckpt is not None and ckpt["envs"] is not None:
+        workers = read_env_states(ckpt["envs"], s.n_envs)
     venv = make_curriculum_vec_env(
         profile.env_id, teacher, s.n_envs, vec_env=s.vec_env,
         # A resumed run must not replay the env randomness of the run's beginning.
         seed=s.seed + plan.start,
         env_kwargs=env_kwargs(plan.cfg, profile, evaluation=False), start_method=s.start_method,
-        discount=profile.return_discount,
+        discount=profile.return_discount, worker_states=workers,
     )  # fmt: skip
+    student = get_student(s.algo)
     try:
-        model, start = _student(profile, run_dir, plan, venv, log, s)
-        callbacks = _callbacks(run_dir, plan, teacher, venv, evaluator, log, s, start)
-        if s.steps > start:
-            model.learn(
-                total_timesteps=s.steps - start,
-                callback=callbacks,
-                reset_num_timesteps=plan.checkpoint is None,
-                progress_bar=False,
-            )
-    finally:
+        if ckpt is None:
+            hold = profile.hold_position_init
+            model = student.new(venv, plan.cfg, s.n_envs, s.seed, hold_position=hold)
+            return _OpenStudent(venv, model, 0, None)
+        try:
+            venv.load_state_dict(ckpt["curriculum"], running=workers is not None)
+        except ValueError as exc:
+            raise ValueError(f"{ckpt['state_file']}: {exc}") from None
+        model = _load_student(student, ckpt, venv, plan.cfg)
+        state = None if ckpt["student"] is None else read_student_state(ckpt["student"], model)
+        return _OpenStudent(venv, model, plan.start, state)
+    except BaseException:
         venv.close()
+        raise
 
 
-def _student(
-    profile: TrainingProfile,
+def _load_student(student: Any, ckpt: dict[str, Any], venv: Any, cfg: dict[str, Any]) -> Any:
+    """``student.load`` of the checkpoint's model, its errors a ``ValueError`` naming the file."""
+    from spalp.rl.checkpoints import CheckpointError
+
+    try:
+        model = student.load(ckpt, venv, cfg)
+    except (OSError, CheckpointError):
+        raise
+    except Exception as exc:  # SB3 raises whatever its zip, pickle and torch readers raise
+        raise CheckpointError(
+            f"checkpoint file {ckpt['model']} cannot be loaded as a {student.sb3_class} model "
+            f"({type(exc).__name__}: {exc}); the checkpoint is damaged"
+        ) from None
+    if int(model.num_timesteps) != int(ckpt["step"]):
+        raise CheckpointError(
+            f"checkpoint file {ckpt['model']} holds a model at step {model.num_timesteps}, "
+            f"{ckpt['state_file']} says {ckpt['step']}; the checkpoint is damaged"
+        )
+    return model
+
+
+def _learn(
     run_dir: Path,
     plan: RunPlan,
-    venv: CurriculumVecEnv,
+    student: _OpenStudent,
     log: EvaluationLog | RateLog,
+    callbacks: CallbackList,
     s: _Session,
-) -> tuple[BaseAlgorithm, int]:
-    """The student (new, or the checkpoint's) and its env steps done; later rows dropped."""
+) -> None:
+    """Drop the evaluation rows to be redone, then train up to ``s.steps`` env steps."""
+    from spalp.rl.checkpoints import restore_student_state
     from spalp.rl.sac import set_run_logger
-    from spalp.rl.students import get_student
 
-    student = get_student(s.algo)
-    if plan.checkpoint is not None:
-        venv.load_state_dict(plan.checkpoint["curriculum"])
-        model = student.load(plan.checkpoint, venv, plan.cfg)
-        start = int(model.num_timesteps)
-        log.truncate_after(plan.start)
-    else:
-        hold = profile.hold_position_init
-        model = student.new(venv, plan.cfg, s.n_envs, s.seed, hold_position=hold)
-        start = 0
-        log.truncate_after(-1)  # a fresh run (or one killed before its first checkpoint)
+    model, start = student.model, student.start
+    # Rows after the checkpoint are redone (all of them in a fresh run, or one killed before
+    # its first checkpoint).
+    log.truncate_after(plan.start if plan.checkpoint is not None else -1)
     set_run_logger(model, run_dir, plan.cfg, start)
-    return model, start
+    if s.steps > start:
+        if student.state is not None:  # the random streams, then the update still to be made
+            restore_student_state(model, student.state, s.steps)
+        model.learn(
+            total_timesteps=s.steps - start,
+            callback=callbacks,
+            reset_num_timesteps=plan.checkpoint is None,
+            progress_bar=False,
+        )
 
 
 def _callbacks(
     run_dir: Path,
     plan: RunPlan,
     teacher: Teacher,
-    venv: CurriculumVecEnv,
+    student: _OpenStudent,
     evaluator: Evaluator,
     log: EvaluationLog | RateLog,
     s: _Session,
-    start: int,
 ) -> CallbackList:
-    """Teacher metrics, evaluation + checkpoint, mixture snapshots, progress: a ``CallbackList``."""
-    from stable_baselines3.common.callbacks import CallbackList
+    """Teacher metrics, evaluation + checkpoint, mixture snapshots, progress: a ``CallbackList``.
+
+    An off-policy student (SAC) is checkpointed right after each evaluation; an on-policy one
+    (PPO) at the end of that evaluation's rollout (:class:`~spalp.rl.callbacks.
+    RolloutCheckpointCallback`). Reads the fit log (``fits.csv``) of a resumed run; writes
+    nothing.
+    """
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     from spalp.rl.callbacks import (
         CurriculumCheckpointCallback,
         FitLogCallback,
+        RolloutCheckpointCallback,
         TeacherLoggerCallback,
         TestSetEvalCallback,
         TrainingProgressCallback,
     )
+    from spalp.rl.students import get_student
 
+    start, venv = student.start, student.venv
+    off_policy = get_student(s.algo).off_policy
     checkpoint = CurriculumCheckpointCallback(
         run_dir / CKPT_DIR,
         teacher,
         venv,
         keep_models=plan.cfg["checkpoint"]["keep_models"],
         save_replay_buffer=plan.cfg["checkpoint"]["save_replay_buffer"],
+        save_student_state=not off_policy,
     )
     evaluation = TestSetEvalCallback(
-        evaluator, s.eval_every, log, callback_after_eval=checkpoint, last_step=start
-    )
-    callbacks = [TeacherLoggerCallback(teacher, venv), evaluation]
+        evaluator, s.eval_every, log, callback_after_eval=checkpoint if off_policy else None,
+        last_step=start,
+    )  # fmt: skip
+    callbacks: list[BaseCallback] = [TeacherLoggerCallback(teacher, venv), evaluation]
     # Every teacher fit in fits.csv and mixtures.npz (the records layer's fit log).
     callbacks.append(FitLogCallback(run_dir, teacher))
     if s.progress:
         callbacks.append(TrainingProgressCallback(s.steps, start, evaluation, teacher))
+    if not off_policy:  # last: after the evaluation's own end-of-training row
+        callbacks.append(RolloutCheckpointCallback(checkpoint, evaluation, saved_step=start))
     return CallbackList(callbacks)

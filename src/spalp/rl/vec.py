@@ -33,10 +33,19 @@ Resuming
 :meth:`CurriculumVecEnv.load_state_dict` makes the next ``reset()`` restart the interrupted episodes
 on those tasks and requeue the queued ones *without drawing from the teacher*, so a restored teacher
 continues with exactly the draws it would have made in the uninterrupted run.
+
+An exact resume goes further: :meth:`CurriculumVecEnv.worker_states` pickles each worker's whole
+env stack (the simulator mid-episode, the episode's step count and return so far, the queued task,
+the env's random generator), ``make_curriculum_vec_env(..., worker_states=...)`` rebuilds the
+workers from them, and ``load_state_dict(state, running=True)`` takes the tasks in flight as they
+are, without a reset: the episodes go on where they were. Only envs whose pickle keeps their state
+take part (not those pickled by their constructor arguments, as Gymnasium's ``EzPickle`` envs
+such as the Box2D walker are: :meth:`~CurriculumVecEnv.worker_states` returns ``None`` for them).
 """
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Callable
 from typing import Any
 
@@ -44,11 +53,11 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
 
+from spalp.rl.config import VEC_ENV_KINDS
 from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env, tasks_in_flight
 
 __all__ = ["CurriculumVecEnv", "make_curriculum_vec_env"]
 
-VEC_ENV_KINDS = ("dummy", "subproc")
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
@@ -179,12 +188,39 @@ class CurriculumVecEnv(VecEnvWrapper):
             "n_reported": self.n_reported_,
         }
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Make the next ``reset()`` resume the tasks of :meth:`state_dict` (same ``n_envs``)."""
-        current, queued, self.n_reported_ = tasks_in_flight(
+    def load_state_dict(self, state: dict[str, Any], *, running: bool = False) -> None:
+        """Make the next ``reset()`` resume the tasks of :meth:`state_dict` (same ``n_envs``).
+
+        ``running=True``: the workers were rebuilt from :meth:`worker_states` taken with
+        ``state``; their episodes go on without a reset, on the tasks ``state`` names.
+        """
+        current, queued, n_reported = tasks_in_flight(
             state, self.teacher.task_space, self.num_envs, owner="CurriculumVecEnv", kind="vec env"
         )
-        self._restore = {"current": current, "queued": queued}
+        if running:
+            workers = self.venv.env_method("queue_state")
+            for i, worker in enumerate(workers):
+                task, next_task = current[i], queued[i]
+                if worker["task"] is None or worker["queued_task"] is None or not (
+                    _same(np.asarray(worker["task"]), task)
+                    and _same(np.asarray(worker["queued_task"]), next_task)
+                ):
+                    raise ValueError(
+                        f"worker {i}'s saved env runs task {worker['task']} with "
+                        f"{worker['queued_task']} queued, the curriculum state says "
+                        f"{task.tolist()} and {next_task.tolist()}: the checkpoint's files do "
+                        "not belong together"
+                    )
+            self._current, self._queued = list(current), list(queued)
+            self._restore = None
+        else:
+            self._restore = {"current": current, "queued": queued}
+        self.n_reported_ = n_reported
+
+    def worker_states(self) -> list[bytes] | None:
+        """Each worker's env stack, pickled with its state (``None`` if a worker's cannot be)."""
+        states = self.venv.env_method(_EnvState.METHOD)
+        return None if any(s is None for s in states) else states
 
 
 def make_curriculum_vec_env(
@@ -198,6 +234,7 @@ def make_curriculum_vec_env(
     start_method: str | None = None,
     monitor: bool = True,
     discount: float = 1.0,
+    worker_states: list[bytes] | None = None,
 ) -> CurriculumVecEnv:
     """Build ``n_envs`` task-settable envs in an SB3 vec env sharing ``teacher``.
 
@@ -220,6 +257,11 @@ def make_curriculum_vec_env(
     discount:
         ``gamma`` of the episode returns the teacher gets (1: undiscounted; see
         :class:`~spalp.rl.wrappers.TaskQueueWrapper`).
+    worker_states:
+        :meth:`CurriculumVecEnv.worker_states` of an earlier vec env (one per worker): the
+        workers are rebuilt from them, mid-episode (``env``, ``env_kwargs``, ``monitor``,
+        ``discount`` and ``seed`` are then not used); follow with
+        ``load_state_dict(state, running=True)``.
     """
     if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
@@ -227,8 +269,14 @@ def make_curriculum_vec_env(
         raise ValueError(f"vec_env must be one of {VEC_ENV_KINDS}, got {vec_env!r}")
     if not (isinstance(env, str) or callable(env)):
         raise TypeError(f"env must be a Gymnasium id or a factory, got {env!r}")
-    fns = [_EnvFactory(env, env_kwargs or {}, teacher.task_space, monitor, discount)
-           for _ in range(n_envs)]  # fmt: skip
+    if worker_states is not None:
+        if len(worker_states) != n_envs:
+            raise ValueError(f"{len(worker_states)} worker states for n_envs = {n_envs} workers")
+        fns: list[Callable[[], gym.Env]] = [_RestoredEnv(s) for s in worker_states]
+        seed = None  # the restored envs carry their own generators
+    else:
+        fns = [_EnvFactory(env, env_kwargs or {}, teacher.task_space, monitor, discount)
+               for _ in range(n_envs)]  # fmt: skip
     if vec_env == "dummy":
         venv: VecEnv = DummyVecEnv(fns)  # type: ignore[arg-type]
     else:
@@ -260,4 +308,34 @@ class _EnvFactory:
             from stable_baselines3.common.monitor import Monitor
 
             wrapped = Monitor(wrapped)
-        return wrapped
+        return _EnvState(wrapped)
+
+
+class _RestoredEnv:
+    """Picklable factory of a worker env from its :meth:`CurriculumVecEnv.worker_states` entry."""
+
+    def __init__(self, state: bytes):
+        self.state = state
+
+    def __call__(self) -> gym.Env:
+        return _EnvState(pickle.loads(self.state))  # the run's own checkpoint
+
+
+class _EnvState(gym.Wrapper):
+    """The outermost wrapper of a worker: :meth:`curriculum_env_state` pickles what it wraps.
+
+    Envs pickled by their constructor arguments (Gymnasium's ``EzPickle``: a fresh env, not the
+    running one) and envs that cannot be pickled give ``None``.
+    """
+
+    METHOD = "curriculum_env_state"
+
+    def curriculum_env_state(self) -> bytes | None:
+        from gymnasium.utils import EzPickle
+
+        if isinstance(self.env.unwrapped, EzPickle):
+            return None
+        try:
+            return pickle.dumps(self.env, protocol=pickle.HIGHEST_PROTOCOL)
+        except (pickle.PicklingError, TypeError, AttributeError):
+            return None
