@@ -249,3 +249,18 @@ def test_summary_rows_of_a_sweep_leave_a_nan_metric_out_of_the_table():
     assert problem.startswith("e/t/seed1: ") and "final_mastered" in problem
     (agg,) = aggregate_rows(rows)
     assert agg["n"] == 1 and agg["final_mastered_mean"] == 10.0
+
+
+def test_repeated_grouping_columns_or_metrics_are_refused(finished, capsys):
+    code, out, err = _results(capsys, finished, "--by", "env", "env")
+    assert code == 2 and out == "" and "--by env env repeats env" in err
+    code, out, err = _results(capsys, finished, "--metric", "n_fits", "final_mastered", "n_fits")
+    assert code == 2 and "--metric n_fits final_mastered n_fits repeats n_fits" in err
+
+
+def test_a_string_for_by_or_metrics_is_not_split_into_letters(finished):
+    rows = load_rows(finished)
+    with pytest.raises(TypeError, match="by must be a list of column names, got 'env'"):
+        aggregate_rows(rows, by="env")
+    with pytest.raises(TypeError, match="metric must be a list of column names, got 'n_fits'"):
+        aggregate_rows(rows, metrics="n_fits")

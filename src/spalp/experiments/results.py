@@ -272,7 +272,8 @@ def aggregate_rows(
     Raises ``ValueError`` for an unknown column or metric.
     """
     usable = [r for r in rows if r.get("status") != "damaged"]
-    metrics = list(metrics) if metrics is not None else headline_metrics(usable)
+    by = _names("by", by)
+    metrics = _names("metric", metrics) if metrics is not None else headline_metrics(usable)
     if usable:  # with no readable run there is nothing to check against (the table is empty)
         _check_columns(usable, by, metrics)
     groups: dict[tuple, list[dict[str, Any]]] = {}
@@ -290,6 +291,18 @@ def aggregate_rows(
                         f"{m}_ci95_high": high})  # fmt: skip
         out.append(row)
     return out
+
+
+def _names(flag: str, names: Any) -> list[str]:
+    """Column names (``--by``, ``--metric``) as a list: a string is not split into letters, a
+    name given twice is an error."""
+    if isinstance(names, str) or not all(isinstance(c, str) for c in names):
+        raise TypeError(f"{flag} must be a list of column names, got {names!r}")
+    names = list(names)
+    repeated = sorted({c for i, c in enumerate(names) if c in names[:i]})
+    if repeated:
+        raise ValueError(f"--{flag} {' '.join(names)} repeats {', '.join(repeated)}")
+    return names
 
 
 def _key(value: Any) -> Any:
