@@ -5,13 +5,16 @@ parameter (or the state field) and what is allowed."""
 from __future__ import annotations
 
 import math
+import warnings
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from _helpers import assert_edit_refused, edit_scalar
 from spalp import TaskSpace
-from spalp.teachers import make
+from spalp.teachers import Teacher, TeacherStateError, available, make
 
 SPACE = TaskSpace([0.0, -1.0], [2.0, 3.0], names=["height", "gap"])
 
@@ -159,3 +162,209 @@ def test_alp_gmm_family_options(options: dict[str, Any], match: str) -> None:
 def test_covar_gmm_options(options: dict[str, Any], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         make("covar-gmm", SPACE, **options)
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"init_std": [1e300, 1e300]}, r"init_std must lie within 1e-50 to 1e\+50 times the "
+         r"range of its dimension .*got \[1e\+300, 1e\+300\]: dimension 0 \(height\) is 1e\+300, "
+         r"allowed \[2e-50, 2e\+50\]"),
+        ({"init_std": [1.0, 1e-300]}, r"init_std .*dimension 1 \(gap\) is 1e-300"),
+        ({"target_std": [1e-300, 1.0]}, r"target_std must lie within .*dimension 0 \(height\)"),
+        ({"std_lower_bound": [0.1, 1e60]}, r"std_lower_bound must lie within .*is 1e\+60"),
+    ],
+)
+def test_spdl_standard_deviations_that_would_overflow(options: dict[str, Any], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        make("spdl", SPACE, **options)
+
+
+def test_spdl_stds_at_the_limits_give_finite_kl() -> None:
+    wide = make("spdl", SPACE, init_std=[2e50, 4e50], target_std=[2e-50, 4e-50])
+    assert math.isfinite(wide.kl_to_target())
+    tiny = TaskSpace([0.0], [1e-300])  # the limits underflow to 0 there: any std > 0 passes
+    assert math.isfinite(make("spdl", tiny, target_std=[5e-324]).kl_to_target())
+
+
+# ---------------------------------------------------------------------- state dicts and paths
+@pytest.mark.parametrize(
+    ("state", "match"),
+    [
+        (None, r"load_state_dict needs a dict \{'meta': \.\.\., 'arrays': \.\.\.\}.*got NoneType"),
+        ([1, 2], r"needs a dict .*got list \[1, 2\]"),
+        ({"meta": [1], "arrays": {}}, r"state\['meta'\] must be a dict \(JSON object\), got list"),
+        ({"meta": {"format_version": 2}, "arrays": [1]}, r"state\['arrays'\] must be a dict of"),
+    ],
+)
+def test_load_state_dict_needs_a_state_dict(state: Any, match: str) -> None:
+    teacher = make("random", SPACE, seed=0)
+    with pytest.raises(TeacherStateError, match=match):
+        teacher.load_state_dict(state)
+
+
+@pytest.mark.parametrize("path", ["", ".", "..", "sub/..", "/"])
+def test_save_needs_a_file_name(path: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    teacher = make("random", SPACE, seed=0)
+    with pytest.raises(ValueError, match=rf"save needs a file name, got {path!r}: an empty path"):
+        teacher.save(path)
+    with pytest.raises(TypeError, match="save needs a file path"):
+        teacher.save(None)  # type: ignore[arg-type]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sub"]
+
+
+# ---------------------------------------------------------------------- state files
+def played(name: str, episodes: int = 40, **options: Any) -> Teacher:
+    """A ``name`` teacher on SPACE, fitted or split a few times."""
+    if name in ("alp-gmm", "spalp", "covar-gmm"):
+        options = {"fit_rate": 12, "k_range": (1, 3), **options}
+    if name == "spalp":
+        options.setdefault("reward_range", (-1.0, 1.0))
+    if name == "riac":
+        options = {"max_region_size": 10, **options}
+    if name == "spdl":
+        options = {"update_every": 5, "offset": 1, **options}
+    teacher = make(name, SPACE, seed=3, **options)
+    rng = np.random.default_rng(5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for i in range(episodes):
+            task = teacher.sample()
+            teacher.update(task, float(0.4 * math.sin(i) + 0.3 * task[0] + 0.1 * rng.random()))
+    return teacher
+
+
+def saved(tmp_path: Path, name: str, **options: Any) -> tuple[Teacher, Path]:
+    teacher = played(name, **options)
+    return teacher, teacher.save(tmp_path / f"{name}.npz")
+
+
+def set_rng(field: str, value: Any) -> Any:
+    def edit(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        target = meta["rng"]
+        *inner, last = field.split(".")
+        for key in inner:
+            target = target[key]
+        if value is _DELETE:
+            del target[last]
+        else:
+            target[last] = value
+
+    return edit
+
+
+_DELETE = object()
+RNG_EDITS = [
+    ("state", {"state": 1, "inc": 2}, r"'rng' field 'state\.inc' must be odd .*got 2"),
+    ("state.inc", 2, r"'state\.inc' must be odd \(a PCG64 increment\), got 2"),
+    ("state.inc", -1, r"'state\.inc' must be in \[0, 2\*\*128\), got -1"),
+    ("state.state", 2**128, r"'state\.state' must be in \[0, 2\*\*128\)"),
+    ("state.state", "1", r"'state\.state' must be an integer, got '1'"),
+    ("state.state", 1.0, r"'state\.state' must be an integer, got 1\.0"),
+    ("state.extra", 1, "field 'state' must be an object with the keys 'inc' and 'state'"),
+    ("state", 7, "field 'state' must be an object"),
+    ("has_uint32", 2, r"'has_uint32' must be in \[0, 2\*\*1\), got 2"),
+    ("has_uint32", True, "'has_uint32' must be an integer, got True"),
+    ("uinteger", 2**32, r"'uinteger' must be in \[0, 2\*\*32\)"),
+    ("uinteger", -1, r"'uinteger' must be in \[0, 2\*\*32\), got -1"),
+    ("uinteger", _DELETE, "'rng' must have exactly the keys"),
+    ("extra", 0, "'rng' must have exactly the keys"),
+]
+
+
+@pytest.mark.parametrize("name", available())
+@pytest.mark.parametrize(
+    ("field", "value", "match"), RNG_EDITS, ids=[f"{f}={v!r:.12}" for f, v, _ in RNG_EDITS]
+)
+def test_garbage_rng_states_are_refused(
+    name: str, field: str, value: Any, match: str, tmp_path: Path
+) -> None:
+    teacher, path = saved(tmp_path, name)
+    assert_edit_refused(path, set_rng(field, value), match, teacher)
+
+
+def test_valid_rng_states_load(tmp_path: Path) -> None:
+    """A generator holding half of a 64-bit draw (has_uint32 = 1), and one that used it (0, with
+    the stale half kept in uinteger), both round-trip."""
+    teacher = make("random", SPACE, seed=0)
+    teacher.rng_.integers(10)
+    assert teacher.rng_.bit_generator.state["has_uint32"] == 1
+    Teacher.load(teacher.save(tmp_path / "a"))
+    teacher.rng_.integers(10)
+    state = teacher.rng_.bit_generator.state
+    assert state["has_uint32"] == 0 and state["uinteger"] != 0
+    loaded = Teacher.load(teacher.save(tmp_path / "b"))
+    assert loaded.rng_.random() == teacher.rng_.random()
+
+
+def test_riac_n_episodes_must_match_the_pairs_held(tmp_path: Path) -> None:
+    teacher, path = saved(tmp_path, "riac", discard_ratio=0.3, min_dims_range_ratio=0.45)
+    assert teacher.n_episodes_ == 40 and teacher.tree_.n_nodes > 1 and teacher.n_failed_splits_
+    for n in (39, 41):
+        assert_edit_refused(
+            path, lambda meta, arrays, n=n: meta.update(n_episodes=n),
+            rf"'n_episodes' is {n}, but the leaves hold \d+ pairs and the \d+ failed splits "
+            r"\(scalar 'n_failed_splits'\) dropped \d+: n_episodes must be 40", teacher,
+        )  # fmt: skip
+    failed = teacher.n_failed_splits_
+    assert_edit_refused(path, edit_scalar("n_failed_splits", failed + 1), "n_episodes", teacher)
+    assert_edit_refused(
+        path, edit_scalar("n_abandoned_cuts", 10**6), "scalar 'n_abandoned_cuts' is 1000000",
+        teacher,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "options", [{"discard_ratio": 0.0}, {"min_region_size": 0, "min_dims_range_ratio": 0.01}]
+)
+def test_riac_states_whose_leaves_may_hold_m_plus_one_pairs_load(options: dict[str, Any]) -> None:
+    """With discard_ratio = 0 (a failed split drops nothing) or min_region_size = 0 (a split
+    may leave every pair on one side) a leaf may hold M + 1 pairs and lose pairs to its FIFO:
+    every such state loads (min_region_size = 0 states were refused before)."""
+    teacher = make("riac", SPACE, seed=1, max_region_size=8, **options)
+    rng = np.random.default_rng(0)
+    for i in range(400):
+        task = teacher.sample() if i % 2 else np.clip([0.6, 0.2] + 0.01 * rng.normal(size=2),
+                                                      SPACE.low, SPACE.high)  # fmt: skip
+        teacher.update(task, float(rng.random()))
+        fresh = make("riac", SPACE, seed=1, max_region_size=8, **options)
+        fresh.load_state_dict(teacher.state_dict())
+
+
+def _reversed_scores(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    arrays["gmm_scores"] = arrays["gmm_scores"][::-1].copy()
+
+
+def _shifted_criterion(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    """The selected candidate's criterion and the fit records that repeat it moved together."""
+    scores, fits = arrays["gmm_scores"], arrays["fits"]
+    column = 2 if fits.shape[1] == 4 and "block_tasks" in arrays else 3
+    best = float(scores[:, 1].min())
+    scores[scores[:, 1] == best, 1] = best - 1.0
+    fits[fits[:, column] == best, column] = best - 1.0
+
+
+@pytest.mark.parametrize("name", ["alp-gmm", "spalp", "covar-gmm"])
+def test_mixture_scores_must_be_those_of_the_fit(name: str, tmp_path: Path) -> None:
+    teacher, path = saved(tmp_path, name)
+    assert teacher.gmm_ is not None and len(teacher.gmm_.scores) == 3
+    assert_edit_refused(path, _reversed_scores, "must list the candidates in increasing k", teacher)
+    assert_edit_refused(
+        path, _shifted_criterion,
+        r"the saved mixture's criterion .* is not the .* that its log-likelihood \(scalar "
+        r"'gmm_log_likelihood'\) gives on 12 rows", teacher,
+    )  # fmt: skip
+
+
+def test_alp_gmm_warned_clip_needs_a_reward_range(tmp_path: Path) -> None:
+    teacher, path = saved(tmp_path, "alp-gmm")
+    assert_edit_refused(
+        path, edit_scalar("warned_clip", True),
+        r"scalar 'warned_clip' is true, but this teacher never clips a reward \(it has "
+        r"reward_range=None", teacher,
+    )  # fmt: skip
+    clipping, path = saved(tmp_path, "spalp", reward_range=(-0.2, 0.2))
+    assert clipping._warned_clip
+    Teacher.load(path)

@@ -50,6 +50,7 @@ class ALPState:
         reg_covar: float
         normalize_tasks: bool
         reward_range: tuple[float, float] | None
+        out_of_range: str
         first_fit_at: int
         ks: range
         _warned_clip: bool
@@ -73,6 +74,11 @@ class ALPState:
         self.n_random_samples_ = get_int(s, "n_random_samples", where="scalar")
         self.n_gmm_samples_ = get_int(s, "n_gmm_samples", where="scalar")
         self._warned_clip = get_bool(s, "warned_clip", where="scalar", default=False)
+        if self._warned_clip and (self.reward_range is None or self.out_of_range != "clip"):
+            raise ValueError(
+                "scalar 'warned_clip' is true, but this teacher never clips a reward (it has "
+                f"reward_range={self.reward_range!r}, out_of_range={self.out_of_range!r})"
+            )
         has_gmm = get_bool(s, "has_gmm", where="scalar")
         pending = self._pending_gmm_arrays
         del self._pending_gmm_arrays

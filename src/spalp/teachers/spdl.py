@@ -65,7 +65,7 @@ from spalp.teachers._gaussian import (
 from spalp.teachers.base import Teacher, check_reward
 from spalp.teachers.registry import register
 
-__all__ = ["ALPHA_CAP", "MAX_SOLVER_ITERATIONS", "SPDL", "VARIANTS"]
+__all__ = ["ALPHA_CAP", "MAX_SOLVER_ITERATIONS", "SPDL", "STD_RANGE_LIMITS", "VARIANTS"]
 
 #: The two variants: SPDL2 (a performance threshold, the default) and SPDL (alpha and zeta).
 VARIANTS = ("spdl2", "spdl")
@@ -80,6 +80,10 @@ ALPHA_CAP, KL_FLOOR = 1e5, 1e-10
 VALUE_EXPONENT = 64
 #: Generic defaults, as fractions of each dimension's range (the point mass's proportions).
 TARGET_STD_RATIO, INIT_STD_RATIO, LOWER_STD_RATIO = 1e-3, 0.25, 0.025
+#: Standard deviations (target, initial, lower bound) must lie within these multiples of their
+#: dimension's range: ratios of two of them, and gaps of means over them, then stay below 1e100,
+#: so the KL divergences and log-densities (which square them) cannot overflow.
+STD_RANGE_LIMITS = (1e-50, 1e50)
 _COUNTERS = ("n_updates", "n_rejected", "n_skipped")
 _BUFFER_KEYS = ("buffer_contexts", "buffer_values", "buffer_rewards")
 
@@ -178,6 +182,9 @@ class SPDL(Teacher):
         )
         self._lower_std = _or_default(self.std_lower_bound, width * LOWER_STD_RATIO,
                                       "std_lower_bound")  # fmt: skip
+        for name, std in (("target_std", self._target[1]), ("init_std", self._init[1]),
+                          ("std_lower_bound", self._lower_std)):  # fmt: skip
+            _check_std_scale(name, std, task_space)
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -516,6 +523,23 @@ def _check_vector(
             f"{message}, got {value!r}: dimension {i} ({space.names[i]}) is {got!r}{bounds}"
         )
     return tuple(out.tolist())
+
+
+def _check_std_scale(name: str, std: np.ndarray, space: TaskSpace) -> None:
+    """Standard deviations within :data:`STD_RANGE_LIMITS` times their dimension's range (the
+    limits are 0 and inf where those products underflow or overflow)."""
+    width = space.high - space.low
+    with np.errstate(over="ignore", under="ignore"):
+        low, high = width * STD_RANGE_LIMITS[0], width * STD_RANGE_LIMITS[1]
+    bad = np.flatnonzero((std < low) | (std > high))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(
+            f"{name} must lie within {STD_RANGE_LIMITS[0]:g} to {STD_RANGE_LIMITS[1]:g} times "
+            f"the range of its dimension (so that the KL divergences and densities of SPDL stay "
+            f"finite), got {std.tolist()}: dimension {i} ({space.names[i]}) is {float(std[i])!r}, "
+            f"allowed [{float(low[i])!r}, {float(high[i])!r}]"
+        )
 
 
 def _or_default(value: tuple[float, ...] | None, default: np.ndarray, name: str) -> np.ndarray:
