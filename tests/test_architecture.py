@@ -15,7 +15,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "spalp"
 
 #: Layer of each top-level part of the package; a part may import its own layer and below.
 LAYERS = {
-    "_atomic": 0, "_lock": 0, "_progress": 0, "schema": 0, "tasks": 0, "__init__": 0,
+    "_atomic": 0, "_lock": 0, "_paths": 0, "_progress": 0, "schema": 0, "tasks": 0,
+    "__init__": 0,
     "teachers": 1, "envs": 1,
     "records": 2,
     "rl": 3, "integrations": 3,
@@ -26,7 +27,7 @@ LAYERS = {
 #: Parts of one layer that must not import each other.
 APART = {("teachers", "envs"), ("envs", "teachers"), ("rl", "integrations")}
 #: What the plots may read: the records layer and the base (never teachers, rl or experiments).
-PLOTS_MAY_IMPORT = {"records", "plots", "tasks", "_atomic", "__init__"}
+PLOTS_MAY_IMPORT = {"records", "plots", "tasks", "_atomic", "_paths", "__init__"}
 
 
 def _part(module: str) -> str | None:

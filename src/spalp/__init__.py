@@ -1,4 +1,8 @@
-"""spalp: curriculum teachers (Random, ALP-GMM, SPALP) for reinforcement learning.
+"""spalp: curriculum teachers for reinforcement learning.
+
+Teachers choose the next training task, a point of a bounded continuous task space, for a
+student agent: ``spalp.teachers.available()`` lists them (Random, ALP-GMM, SPALP, RIAC,
+Covar-GMM, SPDL, and any registered with ``spalp.teachers.register``).
 
 ``import spalp`` only needs numpy, scipy, scikit-learn and threadpoolctl. Environments, the
 Stable-Baselines3 glue, plotting and the Ray backend live in sub-packages that import their heavy

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import os
 import socket
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from spalp._paths import UnsafePathError
 
 __all__ = ["LOCK", "DirectoryLockedError", "directory_lock"]
 
@@ -21,6 +24,28 @@ LOCK = ".lock"
 
 class DirectoryLockedError(ValueError):
     """Another process holds the directory's lock (``<dir>/.lock``)."""
+
+
+def _open_lock_file(path: Path) -> int:
+    """A descriptor of the lock file, created if missing; never through a symbolic link.
+
+    ``O_NOFOLLOW`` refuses a link in the last component (``ELOOP``), so a link left at
+    ``<dir>/.lock`` can never make spalp truncate or write the file it points to.
+    """
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags, 0o666)  # the umask decides the mode
+    except OSError as exc:
+        if not path.is_symlink():
+            raise
+        raise UnsafePathError(
+            f"the lock file {path} is a symbolic link (to {os.readlink(path)}); spalp never "
+            "writes through a link: remove it"
+        ) from exc
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise UnsafePathError(f"the lock file {path} is not a regular file: remove it")
+    return fd
 
 
 @contextmanager
@@ -42,7 +67,7 @@ def directory_lock(
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # the umask decides the mode
+    fd = _open_lock_file(path)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

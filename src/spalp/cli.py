@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import shlex
 import sys
 import time
@@ -10,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["build_parser", "main"]
+__all__ = ["build_parser", "main", "os_error_line"]
 
 
 #: ``spalp toy`` flags -> config keys (flags that are ``None`` were not given).
@@ -135,6 +136,7 @@ def _cmd_results(args: argparse.Namespace) -> int:
         print(f"error: {args.dir} is not a directory", file=sys.stderr)
         return 2
     rows = res.load_rows(args.dir)
+    res.check_outputs(args.dir, rows, csv=args.csv, runs_csv=args.runs_csv)  # before any write
     metrics = args.metric if args.metric is not None else res.headline_metrics(rows)
     by = args.by if args.by is not None else list(res.DEFAULT_BY)
     agg = res.aggregate_rows(rows, by=by, metrics=metrics)
@@ -215,6 +217,13 @@ def _flag(schema: dict[str, Any], key: str, **extra: Any) -> dict[str, Any]:
     return {"type": flag_type(schema[key], key), "metavar": key.upper(), **extra}
 
 
+def _teacher_names() -> list[str]:
+    """Every registered teacher (the registry, never a hand-written list)."""
+    from spalp.teachers import available
+
+    return available()
+
+
 def _add_toy_parser(sub: argparse._SubParsersAction) -> None:
     from spalp.experiments.config import TOY_SCHEMA as S
 
@@ -222,7 +231,7 @@ def _add_toy_parser(sub: argparse._SubParsersAction) -> None:
     toy.add_argument("--config", help="TOML/YAML/JSON file with the same keys; flags override it")
     toy.add_argument(
         "--teacher", nargs="+", **_flag(S, "teacher"),
-        help="teacher name(s): random, alp-gmm, spalp, riac, covar-gmm (any registered)",
+        help=f"teacher name(s): {', '.join(_teacher_names())}",
     )
     toy.add_argument(
         "--reward-bound", nargs="+", **_flag(S, "reward_bound"), help="SPALP r_b value(s)"
@@ -368,7 +377,9 @@ def _add_results_parser(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="spalp", description="Curriculum teachers (Random, ALP-GMM, SPALP) for RL."
+        prog="spalp",
+        description=f"Curriculum teachers for RL ({', '.join(_teacher_names())}): toy runs, "
+        "sweeps, the paper's reproductions, RL training, results and plots.",
     )
     parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", required=True)
@@ -388,6 +399,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: What went wrong, by errno, for :func:`os_error_line` (the OS's own text gives the reason).
+_OS_WHAT = {
+    errno.EEXIST: "a file is in the way",
+    errno.ENOTDIR: "not a directory",
+    errno.EISDIR: "a directory where a file was expected",
+    errno.EACCES: "no permission",
+    errno.EPERM: "operation not permitted",
+    errno.ENOENT: "cannot find or create it",
+    errno.ENAMETOOLONG: "path or file name too long",
+    errno.ELOOP: "symbolic link refused",
+    errno.ENOSPC: "no space left",
+    errno.EROFS: "read-only file system",
+    errno.ENOTEMPTY: "directory not empty",
+}
+
+
+def os_error_line(exc: OSError) -> str:
+    """``<what> (<path>): <reason>`` for an OS error; its own message when it names no errno."""
+    if exc.errno is None or exc.strerror is None:
+        return str(exc)
+    what = _OS_WHAT.get(exc.errno, "cannot read or write a file")
+    paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
+    where = f" ({' -> '.join(paths)})" if paths else ""
+    return f"{what}{where}: {exc.strerror}"
+
+
 def _version() -> str:
     from spalp import __version__
 
@@ -402,7 +439,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, TypeError) as exc:
+    except OSError as exc:  # before ValueError: every file-system error is one line, exit 2
+        print(f"spalp {args.command}: error: {os_error_line(exc)}", file=sys.stderr)
+        return 2
+    except (ValueError, TypeError) as exc:
         print(f"spalp {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

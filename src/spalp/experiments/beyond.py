@@ -221,14 +221,17 @@ def report(p: Protocol, chosen: dict, heldout: Sequence[dict[str, Any]], command
 def run_protocol(p: Protocol, out: Path, *, jobs: int | None, progress: bool, command: str) -> Path:
     """Both phases into ``out/tuning`` and ``out/heldout``; writes and returns ``out/beyond.md``."""
     from spalp._atomic import atomic_write_text
+    from spalp._paths import safe_dir
     from spalp.experiments import toy  # noqa: F401 (registers the toy run kind)
     from spalp.experiments.sweep import run_sweep
 
-    tuning = run_sweep(tuning_specs(p), out / "tuning", jobs=jobs, progress=progress)
+    # Each phase is a sweep directory of its own below out: never a link left there.
+    tuning_dir, heldout_dir = (safe_dir(out, out / name) for name in ("tuning", "heldout"))
+    tuning = run_sweep(tuning_specs(p), tuning_dir, jobs=jobs, progress=progress)
     if not tuning.ok:
         raise RuntimeError(f"{len(tuning.failures)} tuning run(s) failed; see {out / 'tuning'}")
     chosen = choose(p, tuning.summaries)
-    heldout = run_sweep(heldout_specs(p, chosen), out / "heldout", jobs=jobs, progress=progress)
+    heldout = run_sweep(heldout_specs(p, chosen), heldout_dir, jobs=jobs, progress=progress)
     if not heldout.ok:
         raise RuntimeError(f"{len(heldout.failures)} held-out run(s) failed; see {out / 'heldout'}")
     return atomic_write_text(out / "beyond.md", report(p, chosen, heldout.summaries, command))

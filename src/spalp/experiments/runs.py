@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from spalp._paths import safe_dir
 from spalp.records import FAILED, SPEC, SUMMARY, read_json, write_format, write_json
 
 __all__ = [
@@ -155,10 +156,12 @@ def _safe(name: str) -> str:
 def run_dir_under(root: str | Path, spec: RunSpec) -> Path:
     """``<root>/<spec.relpath>``, refusing any run directory that resolves outside ``root``.
 
-    The check is made on the resolved paths (``..``, symbolic links), whatever the labels are.
+    The check is made on the resolved paths (``..``, symbolic links), whatever the labels are,
+    and no existing component below ``root`` may be a symbolic link, even one pointing inside.
     """
     root = Path(root)
     run_dir = root / spec.relpath
+    safe_dir(root, run_dir, create=False)
     base = root.resolve()
     resolved = run_dir.resolve()
     if resolved == base or base not in resolved.parents:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from spalp._lock import LOCK, DirectoryLockedError, directory_lock
+from spalp._paths import safe_dir
 from spalp._progress import progress_bar
 from spalp.experiments.runs import (
     FAILED,
@@ -192,7 +193,8 @@ def _run_locked(
     resources: dict[str, float],
     ray_options: dict[str, Any],
 ) -> SweepResult:
-    todo = [(s, run_dir_under(out / "runs", s)) for s in specs]
+    runs = safe_dir(out, out / "runs")  # never through a link left in the sweep directory
+    todo = [(s, run_dir_under(runs, s)) for s in specs]
     _check_same_specs(todo)
     _write_listing(out / SWEEP, specs, paths)
     failures: list[tuple[RunSpec, str]] = []

@@ -6,11 +6,14 @@ parser) stays light. The ``plot`` extra (``pip install 'spalp-rl[plot]'``) provi
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import re
 from pathlib import Path
 from typing import Any
+
+from spalp._atomic import atomic_write_bytes
 
 __all__ = ["DPI", "PathLike", "colours", "hide_unused", "panel_grid", "pyplot", "save", "slug"]
 
@@ -41,15 +44,18 @@ def check_png(out_png: PathLike) -> Path:
 
 
 def save(fig: Any, out_png: PathLike) -> Path:
-    """Write ``fig`` to ``out_png`` (``.png``, parent folders made), close it; the path."""
+    """Write ``fig`` to ``out_png`` (``.png``, parent folders made), close it; the path.
+
+    The PNG is rendered in memory and written atomically (a reader never sees half a figure).
+    """
     out = check_png(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
     plt = pyplot()
+    buf = io.BytesIO()
     try:
-        fig.savefig(out, dpi=DPI, bbox_inches="tight")
+        fig.savefig(buf, format="png", dpi=DPI, bbox_inches="tight")
     finally:
         plt.close(fig)
-    return out
+    return atomic_write_bytes(out, buf.getvalue())
 
 
 def colours(n: int) -> list[Any]:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from spalp._paths import safe_dir
 from spalp.plots._mpl import PathLike, colours, panel_grid, save, slug
 from spalp.plots._runs import RunLike, as_records, by_env_and_teacher, first_seeds, teacher_order
 from spalp.plots.curves import plot_curves
@@ -80,7 +81,7 @@ def plot_beyond(protocol_dir: PathLike, out_dir: PathLike | None = None) -> list
     """The figures of a ``spalp reproduce beyond`` directory (``heldout/`` runs) into ``out_dir``
     (default ``<protocol_dir>/figures``); returns the paths written."""
     root = Path(protocol_dir)
-    out = Path(out_dir) if out_dir is not None else root / "figures"
+    out = Path(out_dir) if out_dir is not None else safe_dir(root, root / "figures", create=False)
     records = [read_run(p) for p in find_runs(root / "heldout")]
     records = [r for r in records if r.summary is not None]
     if not records:

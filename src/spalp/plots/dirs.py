@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from spalp._paths import safe_dir
 from spalp.plots._mpl import PathLike, slug
 from spalp.plots._runs import first_seeds
 from spalp.plots.curves import plot_curves, plot_eval_curve
@@ -57,7 +58,7 @@ def plot_dir(
     p = Path(path)
     if not p.exists():
         raise ValueError(f"{p} does not exist")
-    out_dir = Path(out) if out is not None else p / "figures"
+    out_dir = Path(out) if out is not None else safe_dir(p, p / "figures", create=False)
     skip = on_skip or _warn
     records = _read_all(p, skip)
     toy = [r for r in records if _is_toy(r)]
