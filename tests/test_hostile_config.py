@@ -561,3 +561,14 @@ def test_issue_19_beyond_rows_are_distinct_known_rows(tmp_path, capsys, rows, me
         out = tmp_path / "out"
         assert main(["reproduce", "beyond", "--rows", *rows, "--out", str(out), "--quiet"]) == 2
         assert "spalp reproduce: error: " in capsys.readouterr().err and not out.exists()
+
+
+def test_issue_19_a_bad_teacher_option_of_an_rl_sweep_names_the_file_and_the_runs(tmp_path):
+    from spalp.experiments.config import load_sweep_config
+
+    path = tmp_path / "pm.toml"
+    path.write_text('kind = "point-mass"\nlength = 100\nteachers = ["random", {name = "spdl", '
+                    'max_kl = -1}]\n[train]\neval_every = 100\n')  # fmt: skip
+    message = rf"sweep config {path}: runs point-mass/spdl: max_kl must be a finite number"
+    with pytest.raises(ValueError, match=message):
+        load_sweep_config(path)

@@ -493,8 +493,9 @@ def _check_rl_specs(specs: Sequence[RunSpec], where: str) -> None:
             seen.add(key)
             try:
                 check_rl_spec(spec)
-            except ValueError as exc:
-                raise ValueError(f"{where}: {exc}") from None
+            except ValueError as exc:  # named by the run, as a teacher's options may be wrong
+                run = f"{spec.labels['env']}/{spec.labels['teacher']}"
+                raise ValueError(f"{where}: runs {run}: {exc}") from None
 
 
 def _env_points(table: Any, toy: bool, name: str, where: str) -> list[tuple[dict[str, Any], str]]:
