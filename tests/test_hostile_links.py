@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from spalp._lock import directory_lock
-from spalp._paths import UnsafePathError, safe_dir, safe_file
-from spalp.cli import main, os_error_line
+from spalp._paths import UnsafePathError, os_error_line, safe_dir, safe_file
+from spalp.cli import main
 
 PLAIN_SWEEP = 'kind = "toy"\nlength = 100\nseeds = [0]\nteachers = ["random"]\n'
 
@@ -297,3 +297,25 @@ def test_os_error_line_format():
     assert os_error_line(exc) == "cannot read or write a file (/a -> /b): Invalid cross-device link"
     assert os_error_line(FileNotFoundError("no test set named x")) == "no test set named x"
     assert json.dumps(os_error_line(PermissionError(13, "Permission denied")))
+
+
+def test_python_m_spalp_plots_errors_are_one_line(tmp_path, capsys):
+    from spalp.plots.cli import main as plots_main
+
+    assert plots_main([str(tmp_path / "missing")]) == 2
+    _one_line_error(capsys, "plot", "missing")
+    out = tmp_path / "a-file"
+    out.write_text("")
+    assert plots_main([str(tmp_path), "--out", str(out / "figs")]) == 2
+    capsys.readouterr()
+
+
+def test_every_registered_teacher_is_in_the_help(capsys):
+    from spalp.teachers import available
+
+    assert main(["--help"]) == 0
+    top = capsys.readouterr().out
+    assert main(["toy", "--help"]) == 0
+    toy_help = " ".join(capsys.readouterr().out.split())
+    for name in available():
+        assert name in top and name in toy_help, name

@@ -9,11 +9,12 @@ where missing, and checked again after creation (a link put there meanwhile is r
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 from pathlib import Path
 
-__all__ = ["UnsafePathError", "check_not_link", "safe_dir", "safe_file"]
+__all__ = ["UnsafePathError", "check_not_link", "os_error_line", "safe_dir", "safe_file"]
 
 
 class UnsafePathError(ValueError):
@@ -85,3 +86,29 @@ def safe_file(root: str | os.PathLike[str], path: str | os.PathLike[str]) -> Pat
     path = Path(path)
     safe_dir(root, path.parent)
     return check_not_link(path, root)
+
+
+#: What went wrong, by errno, for :func:`os_error_line` (the OS's own text gives the reason).
+_OS_WHAT = {
+    errno.EEXIST: "a file is in the way",
+    errno.ENOTDIR: "not a directory",
+    errno.EISDIR: "a directory where a file was expected",
+    errno.EACCES: "no permission",
+    errno.EPERM: "operation not permitted",
+    errno.ENOENT: "cannot find or create it",
+    errno.ENAMETOOLONG: "path or file name too long",
+    errno.ELOOP: "symbolic link refused",
+    errno.ENOSPC: "no space left",
+    errno.EROFS: "read-only file system",
+    errno.ENOTEMPTY: "directory not empty",
+}
+
+
+def os_error_line(exc: OSError) -> str:
+    """``<what> (<path>): <reason>`` for an OS error; its own message when it names no errno."""
+    if exc.errno is None or exc.strerror is None:
+        return str(exc)
+    what = _OS_WHAT.get(exc.errno, "cannot read or write a file")
+    paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
+    where = f" ({' -> '.join(paths)})" if paths else ""
+    return f"{what}{where}: {exc.strerror}"

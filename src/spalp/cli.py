@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import errno
 import shlex
 import sys
 import time
@@ -11,7 +10,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["build_parser", "main", "os_error_line"]
+from spalp._paths import os_error_line
+
+__all__ = ["build_parser", "main"]
 
 
 #: ``spalp toy`` flags -> config keys (flags that are ``None`` were not given).
@@ -297,15 +298,25 @@ def _add_table1_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_beyond(args: argparse.Namespace) -> int:
-    from spalp.experiments.beyond import PROTOCOL, QUICK_PROTOCOL, only_rows, run_protocol
+    from spalp.experiments.beyond import (
+        PROTOCOL,
+        QUICK_PROTOCOL,
+        PhaseFailedError,
+        only_rows,
+        run_protocol,
+    )
 
     command = "spalp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
     protocol = QUICK_PROTOCOL if args.quick else PROTOCOL
     if args.rows is not None:
         protocol = only_rows(protocol, args.rows)
-    report = run_protocol(
-        protocol, Path(args.out), jobs=args.jobs, progress=not args.quiet, command=command
-    )
+    try:
+        report = run_protocol(
+            protocol, Path(args.out), jobs=args.jobs, progress=not args.quiet, command=command
+        )
+    except PhaseFailedError as exc:
+        print(f"spalp reproduce: error: {exc}", file=sys.stderr)
+        return 1
     print(report.read_text(encoding="utf-8"), end="")
     print(f"report: {report}")
     if not args.no_plots:
@@ -397,32 +408,6 @@ def build_parser() -> argparse.ArgumentParser:
         for fn in fns:
             getattr(mod, fn)(sub)
     return parser
-
-
-#: What went wrong, by errno, for :func:`os_error_line` (the OS's own text gives the reason).
-_OS_WHAT = {
-    errno.EEXIST: "a file is in the way",
-    errno.ENOTDIR: "not a directory",
-    errno.EISDIR: "a directory where a file was expected",
-    errno.EACCES: "no permission",
-    errno.EPERM: "operation not permitted",
-    errno.ENOENT: "cannot find or create it",
-    errno.ENAMETOOLONG: "path or file name too long",
-    errno.ELOOP: "symbolic link refused",
-    errno.ENOSPC: "no space left",
-    errno.EROFS: "read-only file system",
-    errno.ENOTEMPTY: "directory not empty",
-}
-
-
-def os_error_line(exc: OSError) -> str:
-    """``<what> (<path>): <reason>`` for an OS error; its own message when it names no errno."""
-    if exc.errno is None or exc.strerror is None:
-        return str(exc)
-    what = _OS_WHAT.get(exc.errno, "cannot read or write a file")
-    paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
-    where = f" ({' -> '.join(paths)})" if paths else ""
-    return f"{what}{where}: {exc.strerror}"
 
 
 def _version() -> str:

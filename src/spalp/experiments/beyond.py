@@ -218,6 +218,19 @@ def report(p: Protocol, chosen: dict, heldout: Sequence[dict[str, Any]], command
     return "\n".join(lines) + "\n"
 
 
+class PhaseFailedError(RuntimeError):
+    """Runs of a phase of the protocol failed: nothing after it can be judged."""
+
+    def __init__(self, phase: str, failures: Sequence[tuple[RunSpec, str]], where: Path):
+        self.failures = list(failures)
+        first = f"{failures[0][0].relpath}: {failures[0][1]}" if failures else "?"
+        super().__init__(
+            f"{len(failures)} {phase} run(s) failed (first: {first}); their tracebacks are in "
+            f"{where}/runs/<run>/failed.json; remove those failed.json files and rerun the same "
+            "command to retry them"
+        )
+
+
 def run_protocol(p: Protocol, out: Path, *, jobs: int | None, progress: bool, command: str) -> Path:
     """Both phases into ``out/tuning`` and ``out/heldout``; writes and returns ``out/beyond.md``."""
     from spalp._atomic import atomic_write_text
@@ -229,9 +242,9 @@ def run_protocol(p: Protocol, out: Path, *, jobs: int | None, progress: bool, co
     tuning_dir, heldout_dir = (safe_dir(out, out / name) for name in ("tuning", "heldout"))
     tuning = run_sweep(tuning_specs(p), tuning_dir, jobs=jobs, progress=progress)
     if not tuning.ok:
-        raise RuntimeError(f"{len(tuning.failures)} tuning run(s) failed; see {out / 'tuning'}")
+        raise PhaseFailedError("tuning", tuning.failures, tuning_dir)
     chosen = choose(p, tuning.summaries)
     heldout = run_sweep(heldout_specs(p, chosen), heldout_dir, jobs=jobs, progress=progress)
     if not heldout.ok:
-        raise RuntimeError(f"{len(heldout.failures)} held-out run(s) failed; see {out / 'heldout'}")
+        raise PhaseFailedError("held-out", heldout.failures, heldout_dir)
     return atomic_write_text(out / "beyond.md", report(p, chosen, heldout.summaries, command))

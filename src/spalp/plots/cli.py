@@ -7,6 +7,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from spalp._paths import os_error_line
+
 __all__ = ["add_plot_parser", "main"]
 
 
@@ -62,4 +64,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="spalp")
     add_plot_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["plot", *(sys.argv[1:] if argv is None else argv)])
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except OSError as exc:  # one line, as under `spalp plot`
+        print(f"spalp plot: error: {os_error_line(exc)}", file=sys.stderr)
+    except (ValueError, TypeError) as exc:
+        print(f"spalp plot: error: {exc}", file=sys.stderr)
+    return 2
