@@ -32,9 +32,10 @@ def local_ray(tmp_path_factory):
     """
     assert os.environ.get("RAY_AUTH_MODE") == "disabled"
     tmp = tmp_path_factory.mktemp("ray")
+    # address "local": never a cluster that RAY_ADDRESS or a ray_current_cluster file names
     ray.init(
-        num_cpus=2, _temp_dir=str(tmp), include_dashboard=False, log_to_driver=False,
-        configure_logging=False,
+        address="local", num_cpus=2, _temp_dir=str(tmp), include_dashboard=False,
+        log_to_driver=False, configure_logging=False,
     )  # fmt: skip
     try:
         yield tmp
@@ -158,12 +159,21 @@ def _user_environment(home, tmp, extra):
 
 
 @pytest.mark.parametrize(
-    "case", ["no RAY_* variables", "stale ~/.ray/auth_token", "RAY_* variables set"]
-)
+    "case",
+    [
+        "no RAY_* variables", "stale ~/.ray/auth_token", "RAY_* variables set",
+        "stale ray_current_cluster", "RAY_ADDRESS set",
+    ],
+)  # fmt: skip
 def test_sweep_command_line_with_ray_in_a_users_environment(
     case, local_reference, tmp_path_factory
 ):
-    """``spalp sweep --backend ray`` as a user runs it: a subprocess starting its own Ray."""
+    """``spalp sweep --backend ray`` as a user runs it: a subprocess starting its own Ray.
+
+    Without ``--address`` the sweep starts a local instance, whatever names a cluster: the
+    ``ray_current_cluster`` file of a cluster that died without ``ray stop`` (in Ray's temporary
+    folder, here ``$TMPDIR/ray``), or ``RAY_ADDRESS`` (``--address auto`` is how one joins).
+    """
     import subprocess
     import sys
 
@@ -177,6 +187,11 @@ def test_sweep_command_line_with_ray_in_a_users_environment(
         (home / ".ray" / "auth_token").write_text("0" * 32 + "\n")  # of a cluster long gone
     elif case == "RAY_* variables set":
         extra = {"RAY_AUTH_MODE": "disabled", "RAY_USAGE_STATS_ENABLED": "0"}
+    elif case == "stale ray_current_cluster":
+        (tmp / "ray").mkdir()
+        (tmp / "ray" / "ray_current_cluster").write_text("127.0.0.1:9\n")  # nobody there
+    elif case == "RAY_ADDRESS set":
+        extra = {"RAY_ADDRESS": "127.0.0.1:9"}
     cfg = base / "sweep.json"
     cfg.write_text(json.dumps({**SWEEP, "resources": {"cpus": 1}}))
     out = base / "sweep"

@@ -21,10 +21,24 @@ How results reach the sweep directory (``transfer``):
     otherwise, naming this cause. RL runs then checkpoint into the shared directory and a killed
     sweep resumes them from there.
 
-The driver connects to ``address`` (``None``: start a local Ray instance with ``jobs`` CPUs, or use
-the one already started in this process by ``ray.init``; ``"auto"``: the cluster of this node;
-``"ray://host:10001"``: Ray Client). Worker nodes need ``spalp`` (and the extras its run kinds
+The driver connects to ``address``: ``None`` (or ``"local"``) starts a fresh local Ray instance
+with ``jobs`` CPUs, always (``ray.init(address="local")``: neither ``RAY_ADDRESS`` nor the
+``ray_current_cluster`` file a cluster left in Ray's temporary folder makes it join a cluster),
+unless this process already called ``ray.init``, whose instance is then used; ``"auto"``: the
+cluster of this node (``RAY_ADDRESS`` if set, else the last ``ray start`` here);
+``"ray://host:10001"``: Ray Client. Worker nodes need ``spalp`` (and the extras its run kinds
 use) installed in the same Python environment as the driver's.
+
+Lost nodes (:data:`SYSTEM_RETRIES`): a task whose worker process or node dies, or whose result
+is lost with its node, is run again by Ray itself (the tasks' ``max_retries``; ``retry_exceptions
+= False``, so an exception is never retried: the task returns a run's own error as data, and the
+run then has ``failed.json``). Ray resubmits the task with the arguments it was first given, so a
+retried ``"return"`` task starts from the files the driver holds; a retried ``"shared"`` task
+finds what the lost attempt left in the shared run directory and treats it like the files of a
+killed sweep (a toy run restarts from scratch, an RL run resumes from its newest checkpoint, both
+written atomically). A system failure that outlives the retries is reported as failed, with a
+message saying so, but writes no ``failed.json``: the run is unfinished, and rerunning the same
+sweep (no ``--retry-failed`` needed) does it.
 """
 
 from __future__ import annotations
@@ -38,6 +52,7 @@ from typing import Any
 from spalp._atomic import atomic_write_bytes
 from spalp._lock import LOCK
 from spalp.experiments.runs import (
+    FAILED,
     RESUMABLE_KINDS,
     SUMMARY,
     RunSpec,
@@ -45,10 +60,14 @@ from spalp.experiments.runs import (
     import_run_kinds,
     is_complete,
 )
+from spalp.schema import check_int
 
-__all__ = ["TRANSFERS", "collect_files", "run_ray", "write_files"]
+__all__ = ["SYSTEM_RETRIES", "TRANSFERS", "collect_files", "run_ray", "write_files"]
 
 TRANSFERS = ("return", "shared")
+#: How many times Ray runs a task again after a system failure (its worker or node died, its
+#: result was lost): Ray's own ``max_retries``; a run that raised is never retried.
+SYSTEM_RETRIES = 3
 
 
 def collect_files(run_dir: str | Path) -> dict[str, bytes]:
@@ -94,6 +113,11 @@ def _task(spec_dict: dict[str, Any], run_dir: str | None, files: dict[str, bytes
             execute_run(spec, run_dir)
         except Exception as exc:
             return {"ok": False, "error": repr(exc)}
+        except BaseException:
+            # The worker is being stopped (Ray turns a SIGTERM into SystemExit): not an error of
+            # the run, whose failed.json would keep a plain rerun from redoing it. Ray retries it.
+            (Path(run_dir) / FAILED).unlink(missing_ok=True)
+            raise
         return {"ok": True}
     with tempfile.TemporaryDirectory(prefix="spalp-run-") as tmp:
         local = Path(tmp) / "run"
@@ -118,6 +142,7 @@ def run_ray(
     address: str | None = None,
     transfer: str = "return",
     temp_dir: str | None = None,
+    max_retries: int = SYSTEM_RETRIES,
 ) -> list[tuple[RunSpec, str]]:
     """Run ``pending`` ``(spec, run_dir)`` pairs as Ray tasks; return the failures.
 
@@ -128,12 +153,16 @@ def run_ray(
     jobs: CPUs of a local Ray instance started here (``None``: all of the machine's).
     resources: per task ``{"cpus": ..., "gpus": ...}`` (``num_cpus`` / ``num_gpus``).
     tick: called once per finished run (progress bar).
-    address: Ray address (``None``, ``"auto"``, ``"ray://..."``), see the module docstring.
+    address: Ray address (``None`` / ``"local"``: a fresh local instance; ``"auto"``,
+        ``"ray://..."``), see the module docstring.
     transfer: ``"return"`` or ``"shared"``, see the module docstring.
     temp_dir: Ray's temporary directory for a local instance started here (default: Ray's).
+    max_retries: how many times Ray reruns a task after a system failure (not after an error of
+        the run), see the module docstring.
     """
     if transfer not in TRANSFERS:
         raise ValueError(f"transfer must be one of {', '.join(TRANSFERS)}, got {transfer!r}")
+    max_retries = check_int("max_retries", max_retries, ge=0)
     try:
         import ray
     except ImportError as exc:
@@ -143,15 +172,21 @@ def run_ray(
     resources = {"cpus": 1.0, "gpus": 0.0, **(resources or {})}
     started = False
     if not ray.is_initialized():
-        kwargs: dict[str, Any] = {"address": address, "log_to_driver": False}
-        if address is None:
+        local = address in (None, "local")
+        # "local": a new instance whatever RAY_ADDRESS or a stale ray_current_cluster file says.
+        kwargs: dict[str, Any] = {"address": "local" if local else address, "log_to_driver": False}
+        if local:
             kwargs["num_cpus"] = jobs
             kwargs["include_dashboard"] = False  # nothing to look at for a sweep's lifetime
             if temp_dir is not None:
                 kwargs["_temp_dir"] = str(Path(temp_dir).resolve())
         ray.init(**kwargs)
         started = True
-    task_options: dict[str, Any] = {"num_cpus": resources["cpus"], "max_retries": 0}
+    task_options: dict[str, Any] = {
+        "num_cpus": resources["cpus"],
+        "max_retries": max_retries,  # system failures only:
+        "retry_exceptions": False,  # an exception raised by the task is not retried
+    }
     if resources["gpus"] > 0:
         task_options["num_gpus"] = resources["gpus"]
     remote = ray.remote(_task).options(**task_options)
@@ -175,7 +210,7 @@ def run_ray(
             done, remaining = ray.wait(remaining, num_returns=1)
             for ref in done:
                 spec, run_dir = refs.pop(ref)
-                error = _finish(ray, ref, run_dir, transfer, out)
+                error = _finish(ray, ref, run_dir, transfer, out, max_retries)
                 if error is not None:
                     failures.append((spec, error))
                 tick()
@@ -187,12 +222,20 @@ def run_ray(
     return failures
 
 
-def _finish(ray: Any, ref: Any, run_dir: Path, transfer: str, out: Path) -> str | None:
-    """Bring the result of one task home; the error message of a failed run, else ``None``."""
+def _finish(
+    ray: Any, ref: Any, run_dir: Path, transfer: str, out: Path, max_retries: int
+) -> str | None:
+    """Bring the result of one task home; the error message of a failed run, else ``None``.
+
+    Nothing is written for a task that Ray could not bring to an end: the run stays unfinished
+    (no ``failed.json``) and the next sweep redoes it.
+    """
     try:
         result = ray.get(ref)
-    except Exception as exc:  # the task itself died (worker crash, lost node): redone next time
-        return f"Ray task failed: {exc!r}"
+    except Exception as exc:
+        if _is_system_failure(ray, exc):
+            return _system_failure_message(exc, max_retries)
+        return f"Ray task failed: {exc!r}"  # raised outside the run (e.g. an import): redone
     if transfer == "return":
         write_files(run_dir, result["files"])
     if not result["ok"]:
@@ -203,3 +246,21 @@ def _finish(ray: Any, ref: Any, run_dir: Path, transfer: str, out: Path) -> str 
             "not shared with the worker nodes at the same path; use transfer 'return'"
         )
     return None
+
+
+def _is_system_failure(ray: Any, exc: BaseException) -> bool:
+    """Whether ``exc`` (from ``ray.get``) is Ray's, not the task's: a dead worker or node, a lost
+    object or owner (``WorkerCrashedError``, ``NodeDiedError``, ``ObjectLostError``, ...), every
+    ``RayError`` but a ``RayTaskError``, which wraps an exception the task raised."""
+    errors = ray.exceptions
+    return isinstance(exc, errors.RayError) and not isinstance(exc, errors.RayTaskError)
+
+
+def _system_failure_message(exc: BaseException, max_retries: int) -> str:
+    lines = str(exc).strip().splitlines() or [""]
+    retried = f"still failing after {max_retries} retr{'y' if max_retries == 1 else 'ies'}"
+    return (
+        f"system failure, not an error of the run ({type(exc).__name__}: {lines[0][:300]}; "
+        f"{retried}): a worker or node died or its result was lost; no failed.json is written, "
+        "the run is unfinished and rerunning the same sweep retries it (no --retry-failed needed)"
+    )
