@@ -319,3 +319,23 @@ def test_every_registered_teacher_is_in_the_help(capsys):
     toy_help = " ".join(capsys.readouterr().out.split())
     for name in available():
         assert name in top and name in toy_help, name
+
+
+def test_a_ray_table_with_the_local_backend_is_refused(tmp_path, capsys):
+    config = tmp_path / "ray.toml"
+    config.write_text(PLAIN_SWEEP + '\n[ray]\ntransfer = "shared"\n')
+    assert main(["sweep", str(config), "--jobs", "1", "--quiet", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "sweep", "[ray]", str(config))
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_printed_table_names_a_damaged_summary(tmp_path, capsys):
+    out = tmp_path / "d"
+    assert main(_toy(out)) == 0
+    summary = next((out / "runs").glob("*/*/seed0")) / "summary.json"
+    data = json.loads(summary.read_text())
+    summary.write_text(json.dumps({**data, "final_mastered": "lots"}))
+    capsys.readouterr()
+    assert main(_toy(out)) == 0  # the run is complete: not redone, but its summary is damaged
+    err = capsys.readouterr().err
+    assert "damaged" in err and "final_mastered" in err

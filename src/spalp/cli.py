@@ -47,6 +47,7 @@ def _print_table(summaries: list[dict[str, Any]], out: str | Path) -> None:
     from spalp.experiments.results import (
         DEFAULT_BY,
         aggregate_rows,
+        damaged_runs,
         format_table,
         headline_metrics,
         summary_rows,
@@ -54,7 +55,8 @@ def _print_table(summaries: list[dict[str, Any]], out: str | Path) -> None:
     from spalp.records import TABLE
 
     rows = summary_rows(summaries)
-    if not rows:
+    _report_damaged(damaged_runs(rows))
+    if not any(r["status"] == "ok" for r in rows):
         return
     metrics = headline_metrics(rows)
     table = format_table(aggregate_rows(rows, metrics=metrics), metrics, DEFAULT_BY)
@@ -180,6 +182,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         ray_options["transfer"] = args.transfer
     if backend != "ray" and (args.address is not None or args.transfer is not None):
         raise ValueError("--address and --transfer apply to --backend ray only")
+    if backend != "ray" and cfg.backend != "ray" and cfg.ray:  # --backend local may override
+        raise ValueError(
+            f"sweep config {args.config}: a [ray] table ({', '.join(sorted(cfg.ray))}) applies to "
+            f"the ray backend only, and this sweep runs on the {backend} backend; use "
+            "--backend ray (or backend = \"ray\" in the file), or drop the table"
+        )
     start = time.perf_counter()
     result = run_sweep(
         cfg.specs,
