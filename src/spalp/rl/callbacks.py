@@ -238,8 +238,10 @@ class RolloutCheckpointCallback(BaseCallback):
     evaluation at the end of its rollout instead (``on_rollout_end``: the buffer full, its
     advantages computed, the policy still the one evaluated), with the rollout and the random
     streams (``student_<step>.npz``) and the env workers (``envs_<step>.npz``); a resumed run
-    makes the update first and then collects on. An evaluation at the end of training
-    (after the last update) is checkpointed at ``on_training_end``, with no rollout pending.
+    makes the update first and then collects on. When the rollout is the session's last and
+    the final evaluation (after the last update, at ``on_training_end``) is still to come, the
+    checkpoint waits for it and is taken at ``on_training_end``, with no rollout pending: a
+    checkpoint's model is always the policy its newest evaluation row evaluated.
 
     Parameters
     ----------
@@ -247,6 +249,8 @@ class RolloutCheckpointCallback(BaseCallback):
         The :class:`CurriculumCheckpointCallback` writing the files (``save_student_state=True``).
     evaluation:
         The :class:`TestSetEvalCallback` (its ``last_step`` says when it last evaluated).
+    total_steps:
+        The env step count at which this ``learn`` ends (SB3 stops after the rollout reaching it).
     saved_step:
         Step of the newest checkpoint already written (a resumed run's start, 0 for a new one).
     """
@@ -255,10 +259,12 @@ class RolloutCheckpointCallback(BaseCallback):
         self,
         checkpoint: CurriculumCheckpointCallback,
         evaluation: TestSetEvalCallback,
+        total_steps: int,
         saved_step: int = 0,
     ):
         super().__init__()
-        self.checkpoint, self.evaluation, self.saved_step = checkpoint, evaluation, int(saved_step)
+        self.checkpoint, self.evaluation = checkpoint, evaluation
+        self.total_steps, self.saved_step = int(total_steps), int(saved_step)
 
     def _init_callback(self) -> None:
         self.checkpoint.init_callback(self.model)
@@ -272,7 +278,10 @@ class RolloutCheckpointCallback(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        self._save(rollout_pending=True)
+        n, ev = self.num_timesteps, self.evaluation
+        final_follows = n >= self.total_steps and ev.final and n > ev.last_step
+        if not final_follows:
+            self._save(rollout_pending=True)
 
     def _on_training_end(self) -> None:
         self._save(rollout_pending=False)

@@ -29,7 +29,12 @@ from spalp.schema import OUT, flag_type
 
 __all__ = ["add_evaluate_parser", "add_train_parser", "run_evaluate", "run_train"]
 
-TEACHERS = ("random", "alp-gmm", "spalp")
+
+def _teachers() -> list[str]:
+    """The registered teachers (:mod:`spalp.teachers.registry`), for the help text."""
+    from spalp.teachers import available
+
+    return available()
 
 
 def _profiles() -> list[str]:
@@ -53,7 +58,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         "checkpoints after each evaluation.",
     )
     p.add_argument("env", help=f"training profile: {', '.join(_profiles())}")
-    p.add_argument("--teacher", required=True, help=f"one of {', '.join(TEACHERS)}")
+    p.add_argument(
+        "--teacher", required=True, help=f"the curriculum teacher: {', '.join(_teachers())}"
+    )
     p.add_argument(
         "--reward-bound",
         type=_arg("reward_bound"),

@@ -139,7 +139,17 @@ def load_model(checkpoint: dict[str, Any], venv: VecEnv, cfg: dict[str, Any]) ->
         custom_objects={"_last_obs": None},
     )  # fmt: skip
     if checkpoint.get("replay_buffer"):
-        model.load_replay_buffer(checkpoint["replay_buffer"])
+        from spalp.rl.checkpoints import CheckpointError
+
+        try:
+            model.load_replay_buffer(checkpoint["replay_buffer"])
+        except OSError:
+            raise
+        except Exception as exc:  # whatever SB3's pickle reader raises
+            raise CheckpointError(
+                f"checkpoint file {checkpoint['replay_buffer']} cannot be loaded as a replay "
+                f"buffer ({type(exc).__name__}: {exc}); the checkpoint is damaged"
+            ) from None
     return model
 
 

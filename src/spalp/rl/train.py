@@ -210,14 +210,14 @@ def _train_locked(
     teacher = start_teacher(profile, teacher_key, options, s.seed, plan.checkpoint)
     log = evaluator.log(run_dir / EVAL_FILE)  # reads and checks the rows already there
     check_device(plan.cfg[s.algo]["device"], plan.device_source(s.algo))  # imports torch
-    learning_starts = plan.cfg["sac"]["learning_starts"] if s.algo == "sac" else None
-    warn_futile_settings(
-        steps=s.steps, start=plan.start, n_envs=s.n_envs, teacher=teacher,
-        learning_starts=learning_starts, max_episode_steps=max_episode_steps,
-    )  # fmt: skip
     with using_torch_threads(s.torch_threads):
         student = _open_student(profile, plan, teacher, s)
         try:
+            learning_starts = plan.cfg["sac"]["learning_starts"] if s.algo == "sac" else None
+            warn_futile_settings(
+                steps=s.steps, start=plan.start, n_envs=s.n_envs, teacher=teacher,
+                learning_starts=learning_starts, max_episode_steps=max_episode_steps,
+            )  # fmt: skip
             callbacks = _callbacks(run_dir, plan, teacher, student, evaluator, log, s)
             # Everything is read and checked: from here on the run directory changes.
             _write_run_file(run_dir, profile, plan, options, s)
@@ -434,5 +434,7 @@ def _callbacks(
     if s.progress:
         callbacks.append(TrainingProgressCallback(s.steps, start, evaluation, teacher))
     if not off_policy:  # last: after the evaluation's own end-of-training row
-        callbacks.append(RolloutCheckpointCallback(checkpoint, evaluation, saved_step=start))
+        callbacks.append(
+            RolloutCheckpointCallback(checkpoint, evaluation, s.steps, saved_step=start)
+        )
     return CallbackList(callbacks)
