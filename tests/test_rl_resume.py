@@ -173,3 +173,45 @@ def test_ppo_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
     assert latest.exists()
     assert rl_cli(*_argv(killed, steps, 64), "--resume") == 0
     assert_same_run(straight, killed, steps)
+
+
+SAC_TINY = """
+[sac]
+buffer_size = 500
+batch_size = 16
+learning_starts = 16
+train_freq = 1
+net_arch = [8]
+device = "cpu"
+[env]
+max_episode_steps = 30
+[evaluation]
+n_tasks = 1
+max_episode_steps = 10
+[logging]
+tensorboard = false
+"""
+
+
+def test_sac_resume_reseeds_the_restarted_envs_with_seed_plus_step(tmp_path, monkeypatch):
+    # SAC checkpoints mid-collection: the resumed run restarts the interrupted episodes, on envs
+    # seeded with seed + step (SB3's load would reseed them with the run's seed: the start's
+    # env randomness again).
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    config = tmp_path / "sac.toml"
+    config.write_text(SAC_TINY, encoding="utf-8")
+    out = tmp_path / "run"
+    argv = ["train", "point-mass", "--algo", "sac", "--teacher", "random", "--eval-every", "32",
+            "--seed", "3", "--out", str(out), "--no-progress"]  # fmt: skip
+    seeds = []
+    reset = DummyVecEnv.reset
+
+    def recording_reset(self):
+        seeds.append(list(self._seeds))
+        return reset(self)
+
+    monkeypatch.setattr(DummyVecEnv, "reset", recording_reset)
+    assert rl_cli(*argv, "--steps", "32", "--config", str(config)) == 0
+    assert rl_cli(*argv, "--steps", "64", "--resume") == 0
+    assert seeds == [[3], [3 + 32]]

@@ -330,6 +330,10 @@ def _open_student(
         except ValueError as exc:
             raise ValueError(f"{ckpt['state_file']}: {exc}") from None
         model = _load_student(student, ckpt, venv, plan.cfg)
+        if workers is None:
+            # SB3's load reseeds the envs with the run's seed: reseed them with seed + step, so
+            # that the restarted episodes do not replay the env randomness of the run's start.
+            venv.seed(s.seed + plan.start)
         state = None if ckpt["student"] is None else read_student_state(ckpt["student"], model)
         return _OpenStudent(venv, model, plan.start, state)
     except BaseException:
