@@ -10,18 +10,24 @@ A run directory (see :mod:`spalp.rl.run_files`) holds::
     RUN_DIR/checkpoints/      model_<step>.zip, teacher_<step>.npz, state_<step>.json, latest.json
 
 Every ``eval_every`` env steps (and at the end) the policy is evaluated on the test set, the row is
-written, then a checkpoint is saved. ``resume=True`` continues from the newest complete checkpoint:
-the model, the teacher (bit-for-bit), the tasks in flight and the step counter; evaluation rows
-written after that checkpoint are dropped and redone. The replay buffer is restored only when the
-run saved it (``[checkpoint] save_replay_buffer = true``); otherwise the resumed student refills
-an empty buffer (its gradient steps start again at once, without a new warm-up).
+written, then a checkpoint is saved (:mod:`spalp.rl.checkpoints` lists its files): for SAC right
+away, for PPO at the end of that rollout, with the rollout, the random streams and the env
+workers. ``resume=True`` continues from the newest complete checkpoint: the model, the teacher
+(bit-for-bit), the tasks in flight and the step counter; evaluation rows written after that
+checkpoint are dropped and redone. A PPO run goes on bit for bit like the uninterrupted run (the
+pending update first, then the saved env workers mid-episode). A SAC run restarts the interrupted
+episodes; its replay buffer is restored only when the run saved it (``[checkpoint]
+save_replay_buffer = true``); otherwise the resumed student refills an empty buffer (its gradient
+steps start again at once, without a new warm-up).
 
 A session's steps: check the arguments, lock the run directory (:func:`spalp.rl.run_files.
 run_lock`), plan it (settings and the resume check, :func:`spalp.rl.run_plan.plan_run`), build
-or restore the teacher (:mod:`spalp.rl.teachers`), warn about futile settings
-(:mod:`spalp.rl.preflight`), write ``run.json``, build or load the model (:mod:`spalp.rl.sac`),
-set up the callbacks and learn. The student is the profile's ``algo`` unless ``algo=`` names
-another (:mod:`spalp.rl.students`).
+or restore the teacher (:mod:`spalp.rl.teachers`), read the evaluation rows, check the device,
+build or load the vec env and the model (every checkpoint file read and checked), warn about
+futile settings (:mod:`spalp.rl.preflight`); only then write ``run.json``, set up the callbacks
+and learn. A refused session leaves the run directory as it was, and one refused before the
+device check has not imported torch. The student is the profile's ``algo`` unless ``algo=``
+names another (:mod:`spalp.rl.students`).
 """
 
 from __future__ import annotations
