@@ -339,3 +339,11 @@ def test_the_printed_table_names_a_damaged_summary(tmp_path, capsys):
     assert main(_toy(out)) == 0  # the run is complete: not redone, but its summary is damaged
     err = capsys.readouterr().err
     assert "damaged" in err and "final_mastered" in err
+
+
+def test_a_list_option_with_repeats_explains_grid_axes(tmp_path, capsys):
+    config = tmp_path / "spdl.toml"
+    config.write_text('kind = "toy"\nlength = 100\nseeds = [0]\n'
+                      '[[teachers]]\nname = "spdl"\ntarget_mean = [5, 5]\n')  # fmt: skip
+    assert main(["sweep", str(config), "--jobs", "1", "--quiet", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "sweep", "grid axis", "[[5, 5]]")

@@ -412,7 +412,11 @@ def expand_grid(table: Any, where: str) -> list[tuple[dict[str, Any], list[str]]
                 raise ValueError(f"{where}: {key} is an empty list (a grid axis needs values)")
             repeated = [v for i, v in enumerate(values) if v in values[:i]]
             if repeated:
-                raise ValueError(f"{where}: {key} has repeated values {repeated!r} (a grid axis)")
+                raise ValueError(
+                    f"{where}: {key} = {list(values)!r} is a grid axis (a list option lists the "
+                    f"values to sweep) with repeated values {repeated!r}; to give one list as "
+                    f"the value, wrap it in another list: {key} = [{list(values)!r}]"
+                )
             axes.append(list(values))
         else:
             axes.append([values])
