@@ -247,3 +247,27 @@ def test_refused_arguments_do_not_import_torch(tmp_path, extra, match):
     )
     assert "EXIT 2 HEAVY []" in proc.stdout, (proc.stdout, proc.stderr)
     assert match in proc.stderr
+
+
+# ---------------------------------------------------------------------- the SB3 vec env glue
+@pytest.mark.parametrize(
+    "n_envs,match",
+    [(None, "got None"), (float("nan"), "got nan"), (2.0, "got 2.0"), (True, "got True"),
+     (0, "got 0"), ("2", "got '2'")],
+)  # fmt: skip
+def test_vec_env_refuses_a_bad_worker_count(n_envs, match):
+    from spalp.rl.profiles import get_profile
+    from spalp.rl.vec import make_curriculum_vec_env
+    from spalp.teachers import make
+
+    profile = get_profile("point-mass")
+    teacher = make("random", profile.task_space, seed=0)
+    with pytest.raises(ValueError, match=f"n_envs must be a positive integer.*{match}"):
+        make_curriculum_vec_env(profile.env_id, teacher, n_envs)
+
+
+def test_vec_env_refuses_what_is_not_a_teacher():
+    from spalp.rl.vec import make_curriculum_vec_env
+
+    with pytest.raises(TypeError, match="make_curriculum_vec_env: teacher must be a spalp teacher"):
+        make_curriculum_vec_env("spalp/PointMass-v0", object())

@@ -54,7 +54,14 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
 
 from spalp.rl.config import VEC_ENV_KINDS
-from spalp.rl.wrappers import _ECHO_ATOL, TaskQueueWrapper, build_env, tasks_in_flight
+from spalp.rl.wrappers import (
+    _ECHO_ATOL,
+    TaskQueueWrapper,
+    build_env,
+    check_teacher,
+    tasks_in_flight,
+)
+from spalp.schema import N_ENVS, check_value
 
 __all__ = ["CurriculumVecEnv", "make_curriculum_vec_env"]
 
@@ -84,6 +91,7 @@ class CurriculumVecEnv(VecEnvWrapper):
     """
 
     def __init__(self, venv: VecEnv, teacher: Any):
+        check_teacher(teacher, "CurriculumVecEnv")
         super().__init__(venv)
         wrapped = venv.env_is_wrapped(TaskQueueWrapper)
         if not all(wrapped):
@@ -263,8 +271,8 @@ def make_curriculum_vec_env(
         ``discount`` and ``seed`` are then not used); follow with
         ``load_state_dict(state, running=True)``.
     """
-    if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
-        raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+    check_teacher(teacher, "make_curriculum_vec_env")
+    n_envs = check_value(n_envs, N_ENVS, "n_envs")
     if vec_env not in VEC_ENV_KINDS:
         raise ValueError(f"vec_env must be one of {VEC_ENV_KINDS}, got {vec_env!r}")
     if not (isinstance(env, str) or callable(env)):
