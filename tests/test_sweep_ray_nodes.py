@@ -28,8 +28,8 @@ from test_sweep_ray import _assert_same  # noqa: E402
 
 pytestmark = pytest.mark.ray
 
-# Two ALP-GMM runs of about a second each: long enough to be killed mid-run.
-SWEEP = {"kind": "toy", "length": 6000, "seeds": [0, 1], "teachers": ["alp-gmm"]}
+# Two ALP-GMM runs of about half a second each: long enough to be killed mid-run.
+SWEEP = {"kind": "toy", "length": 4000, "seeds": [0, 1], "teachers": ["alp-gmm"]}
 
 
 @pytest.fixture(scope="module")
