@@ -67,8 +67,15 @@ def test_a_lost_worker_node_is_retried_to_the_results_of_a_local_sweep(
 ):
     cluster, base = head
     specs = sweep_config(SWEEP).specs
-    node = cluster.add_node(num_cpus=1)
+    # A run is in flight on the node once its config.json is written (in the shared run
+    # directory, or for "return" in a temporary directory of the node; a killed node's stay).
     out = tmp_path / "sweep"
+    if transfer == "shared":
+        started, pattern = out / "runs", "*/*/seed*/config.json"
+    else:
+        started, pattern = base, "spalp-run-*/run/config.json"
+    earlier = set(started.glob(pattern))
+    node = cluster.add_node(num_cpus=1)
     done = {}
 
     def sweep() -> None:
@@ -78,12 +85,8 @@ def test_a_lost_worker_node_is_retried_to_the_results_of_a_local_sweep(
 
     thread = threading.Thread(target=sweep, daemon=True)
     thread.start()
-    # A run is in flight on the node once its config.json is written (in the shared run
-    # directory, or for "return" in a temporary directory of the node).
-    started = out / "runs" if transfer == "shared" else base
-    pattern = "*/*/seed*/config.json" if transfer == "shared" else "spalp-run-*/run/config.json"
     deadline = time.monotonic() + 60
-    while not list(started.glob(pattern)):
+    while not set(started.glob(pattern)) - earlier:
         assert thread.is_alive() and time.monotonic() < deadline, "no run started on the node"
         time.sleep(0.005)
     cluster.remove_node(node, allow_graceful=False)  # the node dies, its run with it
