@@ -271,3 +271,14 @@ def test_vec_env_refuses_what_is_not_a_teacher():
 
     with pytest.raises(TypeError, match="make_curriculum_vec_env: teacher must be a spalp teacher"):
         make_curriculum_vec_env("spalp/PointMass-v0", object())
+
+
+def test_evaluate_names_a_damaged_model(finished, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(finished["ppo"], run)
+    _truncate(run / "checkpoints" / "model_64.zip")
+    capsys.readouterr()
+    assert rl_cli("evaluate", str(run), "--no-progress") == 2
+    err = capsys.readouterr().err
+    assert "spalp evaluate: error: checkpoint file" in err and "model_64.zip" in err
+    assert "cannot be loaded as a PPO model" in err

@@ -40,6 +40,7 @@ __all__ = [
     "CheckpointError",
     "env_states_array",
     "latest_checkpoint",
+    "load_model_file",
     "read_env_states",
     "read_student_state",
     "restore_student_state",
@@ -121,6 +122,21 @@ def latest_checkpoint(save_dir: str | os.PathLike[str]) -> dict[str, Any] | None
         state[key] = str(path)
     state["state_file"] = str(state_path)
     return state
+
+
+def load_model_file(model_class: Any, path: str | os.PathLike[str], **kwargs: Any) -> Any:
+    """``model_class.load(path, device="cpu", **kwargs)``; a damaged zip is a ``CheckpointError``
+    naming it (SB3 raises whatever its zip, pickle and torch readers raise)."""
+    kwargs.setdefault("device", "cpu")
+    try:
+        return model_class.load(path, **kwargs)
+    except (OSError, CheckpointError):
+        raise
+    except Exception as exc:
+        raise CheckpointError(
+            f"checkpoint file {path} cannot be loaded as a {model_class.__name__} model "
+            f"({type(exc).__name__}: {exc}); the checkpoint is damaged"
+        ) from None
 
 
 # ------------------------------------------------------------------ the student's own state

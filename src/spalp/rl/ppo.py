@@ -69,11 +69,13 @@ def load_model(checkpoint: dict[str, Any], venv: VecEnv, cfg: dict[str, Any]) ->
     """
     from stable_baselines3 import PPO
 
+    from spalp.rl.checkpoints import load_model_file
+
     if checkpoint.get("envs"):
-        return PPO.load(checkpoint["model"], env=venv, device=cfg["ppo"]["device"],
-                        force_reset=False)  # fmt: skip
-    return PPO.load(checkpoint["model"], env=venv, device=cfg["ppo"]["device"],
-                    custom_objects={"_last_obs": None})  # fmt: skip
+        return load_model_file(PPO, checkpoint["model"], env=venv, device=cfg["ppo"]["device"],
+                               force_reset=False)  # fmt: skip
+    return load_model_file(PPO, checkpoint["model"], env=venv, device=cfg["ppo"]["device"],
+                           custom_objects={"_last_obs": None})  # fmt: skip
 
 
 def ppo_predictor(model: PPO, rng: np.random.Generator) -> Any:

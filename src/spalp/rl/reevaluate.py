@@ -39,7 +39,7 @@ def evaluate_run(
     ``n_tasks`` overrides the run's ``[evaluation] n_tasks`` (per test set); ``progress`` shows
     each test set's finished episodes.
     """
-    from spalp.rl.callbacks import latest_checkpoint
+    from spalp.rl.checkpoints import latest_checkpoint, load_model_file
     from spalp.rl.students import get_student
 
     run_dir = Path(run_dir)
@@ -51,7 +51,7 @@ def evaluate_run(
     evaluator = _evaluator(stored, n_tasks, progress)
     log = evaluator.log(run_dir / REEVAL_FILE)
     model_class = get_student(stored_setting(stored, "algo")).model_class()
-    model = model_class.load(checkpoint["model"], device="cpu")
+    model = load_model_file(model_class, checkpoint["model"])
     result = evaluator(model)
     log.append(int(checkpoint["step"]), result)
     return int(checkpoint["step"]), result

@@ -132,15 +132,15 @@ def load_model(checkpoint: dict[str, Any], venv: VecEnv, cfg: dict[str, Any]) ->
     """The checkpoint's SAC on ``venv``, with its replay buffer when the checkpoint saved one."""
     from stable_baselines3 import SAC
 
+    from spalp.rl.checkpoints import CheckpointError, load_model_file
+
     # _last_obs of the saved model belongs to the killed process's envs: drop it so that
     # learn() resets the envs (restarting the tasks in flight).
-    model = SAC.load(
-        checkpoint["model"], env=venv, device=cfg["sac"]["device"],
+    model = load_model_file(
+        SAC, checkpoint["model"], env=venv, device=cfg["sac"]["device"],
         custom_objects={"_last_obs": None},
     )  # fmt: skip
     if checkpoint.get("replay_buffer"):
-        from spalp.rl.checkpoints import CheckpointError
-
         try:
             model.load_replay_buffer(checkpoint["replay_buffer"])
         except OSError:

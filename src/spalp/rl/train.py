@@ -348,18 +348,10 @@ def _open_student(
 
 
 def _load_student(student: Any, ckpt: dict[str, Any], venv: Any, cfg: dict[str, Any]) -> Any:
-    """``student.load`` of the checkpoint's model, its errors a ``ValueError`` naming the file."""
+    """``student.load`` of the checkpoint's model, checked against the state file's step."""
     from spalp.rl.checkpoints import CheckpointError
 
-    try:
-        model = student.load(ckpt, venv, cfg)
-    except (OSError, CheckpointError):
-        raise
-    except Exception as exc:  # SB3 raises whatever its zip, pickle and torch readers raise
-        raise CheckpointError(
-            f"checkpoint file {ckpt['model']} cannot be loaded as a {student.sb3_class} model "
-            f"({type(exc).__name__}: {exc}); the checkpoint is damaged"
-        ) from None
+    model = student.load(ckpt, venv, cfg)  # CheckpointError naming a damaged file
     if int(model.num_timesteps) != int(ckpt["step"]):
         raise CheckpointError(
             f"checkpoint file {ckpt['model']} holds a model at step {model.num_timesteps}, "
