@@ -70,11 +70,20 @@ def _report_failures(result) -> int:
     print(f"\n{len(result.failures)} run(s) failed:", file=sys.stderr)
     for spec, err in result.failures:
         print(f"  {spec.relpath}: {err}", file=sys.stderr)
-    print(
-        "tracebacks: runs/<run>/failed.json; rerunning the same command keeps them failed, "
-        "'spalp sweep ... --retry-failed' (or deleting a failed.json) reruns them",
-        file=sys.stderr,
-    )
+    system = sum(err.startswith("system failure") for _, err in result.failures)
+    if system < len(result.failures):
+        print(
+            "tracebacks: runs/<run>/failed.json; rerunning the same command keeps runs that "
+            "raised failed, 'spalp sweep ... --retry-failed' (or deleting a failed.json) reruns "
+            "them",
+            file=sys.stderr,
+        )
+    if system:
+        print(
+            f"{system} of them lost a worker or node (no failed.json): rerunning the same "
+            "command runs them again",
+            file=sys.stderr,
+        )
     return 1
 
 
@@ -352,7 +361,8 @@ def _add_sweep_parser(sub: argparse._SubParsersAction) -> None:
     sw.add_argument(
         "--address",
         **_flag(RAY_SCHEMA, "address"),
-        help="Ray cluster: 'auto' or 'ray://host:10001' (default: a local instance)",
+        help="Ray cluster to join: 'auto' (this node's) or 'ray://host:10001' (default: a fresh "
+        "local instance, never an existing cluster)",
     )
     sw.add_argument(
         "--transfer",

@@ -354,6 +354,7 @@ RAY_SCHEMA: dict[str, Field] = {
     "address": Field(str),
     "transfer": Field(str, choices=TRANSFERS),
     "temp_dir": Field(str),
+    "max_retries": Field(int, ge=0, le=100),
 }
 KINDS = ("toy", *RL_KINDS)
 #: Top-level keys of a sweep config.

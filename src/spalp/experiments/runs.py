@@ -219,7 +219,7 @@ def execute_run(spec: RunSpec, run_dir: str | Path, *, progress: bool = False) -
     try:
         metrics = RUN_KINDS[spec.kind](spec, run_dir, progress=progress)
     except BaseException as exc:
-        if not isinstance(exc, KeyboardInterrupt):
+        if not isinstance(exc, KeyboardInterrupt | SystemExit):  # stopped, not failed
             write_json(
                 run_dir / FAILED,
                 {"error": repr(exc), "traceback": traceback.format_exc(), "spec": spec.to_dict()},
