@@ -347,3 +347,30 @@ def test_a_list_option_with_repeats_explains_grid_axes(tmp_path, capsys):
                       '[[teachers]]\nname = "spdl"\ntarget_mean = [5, 5]\n')  # fmt: skip
     assert main(["sweep", str(config), "--jobs", "1", "--quiet", "--out", str(tmp_path / "o")]) == 2
     _one_line_error(capsys, "sweep", "grid axis", "[[5, 5]]")
+
+
+@pytest.mark.parametrize("resume", [False, True])
+def test_a_linked_checkpoints_folder_is_refused(tmp_path, elsewhere, capsys, resume):
+    run = tmp_path / "run"
+    run.mkdir()
+    if resume:
+        (run / "run.json").write_text("{}\n")
+    (run / "checkpoints").symlink_to(elsewhere, target_is_directory=True)
+    before = _tree(elsewhere)
+    argv = ["train", "point-mass", "--algo", "ppo", "--teacher", "random", "--steps", "2048",
+            "--eval-every", "2048", "--out", str(run)]  # fmt: skip
+    argv += ["--resume"] if resume else []
+    assert main(argv) == 2
+    _one_line_error(capsys, "train", "symbolic link", "checkpoints")
+    assert _tree(elsewhere) == before
+
+
+def test_checkpoint_saves_never_follow_a_link(tmp_path, elsewhere):
+    pytest.importorskip("stable_baselines3")
+    from spalp.rl.callbacks import _save_atomically
+
+    target = tmp_path / "model.zip"
+    target.symlink_to(elsewhere / "precious.txt")
+    _save_atomically(lambda f: f.write(b"zip bytes"), target)
+    assert not target.is_symlink() and target.read_bytes() == b"zip bytes"
+    assert (elsewhere / "precious.txt").read_text() == "keep me\n"

@@ -60,3 +60,73 @@ def test_failure_notes_tell_system_failures_from_raised_runs(capsys):
     assert _report_failures(_result(["ValueError('boom')"])) == 1
     err = capsys.readouterr().err
     assert "--retry-failed" in err and "runs them again" not in err
+
+
+# ------------------------------------------------------------------ spalp train's config file
+def _train(tmp_path, config_text, teacher="random", config=None):
+    from spalp.cli import main
+
+    if config is None:
+        config = tmp_path / "c.toml"
+        config.write_text(config_text)
+    argv = ["train", "point-mass", "--algo", "ppo", "--teacher", teacher, "--steps", "2048",
+            "--eval-every", "2048", "--out", str(tmp_path / "run"),
+            "--config", str(config)]  # fmt: skip
+    return main(argv)
+
+
+def test_a_section_of_another_teacher_is_refused(tmp_path, capsys):
+    assert _train(tmp_path, "[teacher.alp-gmm]\nfit_rate = 100\n") == 2
+    err = capsys.readouterr().err
+    assert "[teacher.alp-gmm]" in err and "trains random" in err and "c.toml" in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_bad_option_of_the_trained_teacher_names_file_and_section(tmp_path, capsys):
+    assert _train(tmp_path, "[teacher.spdl]\nmax_kl = -1\n", teacher="spdl") == 2
+    err = capsys.readouterr().err
+    assert "c.toml" in err and "[teacher.spdl]" in err and "max_kl" in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_config_that_is_a_directory_says_so(tmp_path, capsys):
+    assert _train(tmp_path, "", config=tmp_path) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ the SB3 vec-env glue
+def _point_mass_teacher(widen: float = 0.0):
+    import gymnasium as gym
+
+    import spalp.envs  # noqa: F401 (registers the ids)
+    from spalp import TaskSpace
+    from spalp.teachers import make
+
+    env = gym.make("spalp/PointMass-v0")
+    space = env.get_wrapper_attr("task_space")
+    env.close()
+    wider = TaskSpace(space.low, space.high + widen, names=space.names)
+    return make("random", wider, seed=0)
+
+
+def test_the_sb3_glue_refuses_a_teacher_over_another_space():
+    pytest.importorskip("stable_baselines3")
+    from spalp.rl.vec import make_curriculum_vec_env
+
+    with pytest.raises(ValueError, match="differs from the task space worker 0"):
+        make_curriculum_vec_env("spalp/PointMass-v0", _point_mass_teacher(widen=1.0), n_envs=1)
+    venv = make_curriculum_vec_env("spalp/PointMass-v0", _point_mass_teacher(), n_envs=1)
+    venv.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"seed": 1.5}, "seed"), ({"seed": True}, "seed"), ({"seed": -1}, "seed"),
+     ({"env_kwargs": [1]}, "env_kwargs"), ({"n_envs": 2.0}, "n_envs")],
+)  # fmt: skip
+def test_the_sb3_glue_checks_its_arguments(kwargs, match):
+    pytest.importorskip("stable_baselines3")
+    from spalp.rl.vec import make_curriculum_vec_env
+
+    with pytest.raises((ValueError, TypeError), match=match):
+        make_curriculum_vec_env("spalp/PointMass-v0", _point_mass_teacher(), **kwargs)

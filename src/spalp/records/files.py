@@ -21,7 +21,8 @@ holds files from this list; no other module spells a run file's name:
 ``table.md``                  a sweep directory's results table (``spalp toy`` / ``sweep``)
 ``checkpoints/``              ``model_<step>.zip``, ``teacher_<step>.npz``, ``state_<step>.json``,
                               ``replay_buffer_<step>.pkl``, ``vecnormalize_<step>.pkl``,
-                              ``latest.json``
+                              ``student_<step>.npz``, ``envs_<step>.npz`` (on-policy
+                              students), ``latest.json``
 ============================  ===============================================================
 
 One JSON convention: UTF-8, two-space indent, sorted keys, a final newline, non-finite floats
@@ -104,6 +105,8 @@ _CHECKPOINT_SUFFIX = {
     "state": ".json",
     "replay_buffer": ".pkl",
     "vecnormalize": ".pkl",
+    "student": ".npz",
+    "envs": ".npz",
 }
 
 

@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 import os
 from collections.abc import Callable
@@ -27,6 +28,8 @@ from typing import TYPE_CHECKING, Any
 
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
+from spalp._atomic import atomic_write_bytes
+from spalp._paths import check_not_link, safe_dir
 from spalp.records import LATEST, FitLog, checkpoint_file, checkpoint_steps, write_json, write_npz
 from spalp.rl.checkpoints import env_states_array, latest_checkpoint, student_state
 from spalp.rl.evaluation import EvaluationLog, EvaluationResult, RateLog, SuccessEvaluation
@@ -45,9 +48,12 @@ __all__ = [
     "latest_checkpoint",
 ]
 
-def _part_name(kind: str, step: int) -> str:
-    """File name of an on-policy checkpoint part: ``student_<step>.npz``, ``envs_<step>.npz``."""
-    return f"{kind}_{int(step)}.npz"
+def _save_atomically(save: Any, path: Path) -> None:
+    """``save(file)`` (SB3's ``save`` / ``save_replay_buffer``) into memory, then atomically to
+    ``path``: a killed process never leaves half a zip, and a link at ``path`` is replaced."""
+    buf = io.BytesIO()
+    save(buf)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 class TeacherLoggerCallback(BaseCallback):
@@ -165,23 +171,22 @@ class CurriculumCheckpointCallback(BaseCallback):
         ``rollout_pending``: the model's rollout buffer holds a rollout not yet trained on (saved
         in ``student_<step>.npz``; only with ``save_student_state``).
         """
-        d = self.save_dir
-        d.mkdir(parents=True, exist_ok=True)
+        d = safe_dir(self.save_dir.parent, self.save_dir)  # never a link left in the run dir
         model_name, teacher_name = checkpoint_file("model", step), checkpoint_file("teacher", step)
-        self.model.save(d / model_name)
+        _save_atomically(self.model.save, d / model_name)
         self.teacher.save(d / teacher_name)
         buffer_name = None
         if self.save_replay_buffer:
             buffer_name = checkpoint_file("replay_buffer", step)
-            self.model.save_replay_buffer(d / buffer_name)
+            _save_atomically(self.model.save_replay_buffer, d / buffer_name)
         normalize_name = self._save_vec_normalize(d, step)
         student_name = envs_name = None
         if self.save_student_state:
-            student_name = _part_name("student", step)
+            student_name = checkpoint_file("student", step)
             write_npz(d / student_name, student_state(self.model, rollout_pending=rollout_pending))
             workers = self.curriculum.worker_states() if self.curriculum is not None else None
             if workers is not None:
-                envs_name = _part_name("envs", step)
+                envs_name = checkpoint_file("envs", step)
                 write_npz(d / envs_name, env_states_array(workers))
         state = {
             "step": int(step),
@@ -211,7 +216,7 @@ class CurriculumCheckpointCallback(BaseCallback):
         if normalize is None:
             return None
         name = checkpoint_file("vecnormalize", step)
-        normalize.save(str(d / name))
+        normalize.save(str(check_not_link(d / name, d)))  # SB3 opens the path itself
         return name
 
     def _prune(self, step: int) -> None:
@@ -219,13 +224,10 @@ class CurriculumCheckpointCallback(BaseCallback):
             for s, p in checkpoint_steps(self.save_dir, "model")[: -self.keep_models]:
                 if s != step:
                     p.unlink(missing_ok=True)
-        for kind in ("replay_buffer", "vecnormalize"):  # large, or useless once superseded
+        # Large, or useless once superseded.
+        for kind in ("replay_buffer", "vecnormalize", "student", "envs"):
             for s, p in checkpoint_steps(self.save_dir, kind):
                 if s != step:
-                    p.unlink(missing_ok=True)
-        for kind in ("student", "envs"):
-            for p in self.save_dir.glob(f"{kind}_*.npz"):
-                if p.name != _part_name(kind, step):
                     p.unlink(missing_ok=True)
 
 

@@ -37,7 +37,7 @@ counts have maxima, strings are not booleans::
 
     [teacher]             # constructor options of the teacher (see spalp.teachers)
     fit_rate = 250        # options here go to whichever teacher is trained ...
-    [teacher.spalp]       # ... options in [teacher.<name>] only to that teacher
+    [teacher.spalp]       # ... options for the trained teacher (another's table is refused)
     reward_bound = -0.1
 
     [env]
@@ -92,6 +92,7 @@ __all__ = [
     "TRAIN_ARGS",
     "VEC_ENV_KINDS",
     "check_student_sections",
+    "check_teacher_sections",
     "config_source",
     "load_config",
     "resolve_config",
@@ -244,6 +245,23 @@ def check_student_sections(user: Mapping[str, Any], algo: str, *, where: str) ->
             )
 
 
+def check_teacher_sections(user: Mapping[str, Any], teacher: str, *, where: str) -> None:
+    """``ValueError`` for a ``[teacher.<name>]`` table of a teacher the run does not train.
+
+    Its options would silently do nothing (and ``run.json`` would record them).
+    """
+    from spalp.teachers import get_class
+
+    trained = get_class(teacher).name
+    for key, value in user.get("teacher", {}).items():
+        if isinstance(value, Mapping) and key != trained:
+            raise ValueError(
+                f"{where}: [teacher.{key}] sets options of the {key} teacher, but this run trains "
+                f"{trained} (--teacher); remove the section, rename it [teacher.{trained}], or "
+                f"train with --teacher {key}"
+            )
+
+
 def load_config(source: str | os.PathLike[str] | Mapping[str, Any] | None) -> dict[str, Any]:
     """Read and validate a config (file path or mapping); returns the user's sections only."""
     if source is None:
@@ -253,9 +271,7 @@ def load_config(source: str | os.PathLike[str] | Mapping[str, Any] | None) -> di
         where = "training config"
     else:
         path = Path(source)
-        if not path.is_file():
-            raise FileNotFoundError(f"config file {path} does not exist")
-        data = read_config_file(path)
+        data = read_config_file(path)  # says what is wrong with a missing file or a directory
         where = config_source(path)
     validate_config(data, where=where)
     return data

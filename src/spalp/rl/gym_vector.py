@@ -61,8 +61,8 @@ from spalp.rl.wrappers import (
     _ECHO_ATOL,
     TaskQueueWrapper,
     build_env,
+    check_same_space,
     check_teacher,
-    space_mismatch,
     tasks_in_flight,
 )
 from spalp.schema import check_int
@@ -351,13 +351,7 @@ def _check_workers(base: Any, space: Any) -> None:
     queues = base.get_attr("task_space")
     for i, (env_space, queue_space) in enumerate(zip(declared, queues, strict=True)):
         for what, other in ((" declares", env_space), ("'s TaskQueueWrapper checks", queue_space)):
-            problem = None if other is None else space_mismatch(space, other)
-            if problem is not None:
-                raise ValueError(
-                    f"the teacher's task space {space!r} differs from the task space sub-env {i}"
-                    f"{what}, {other!r}: {problem}; build the teacher on the env's task space "
-                    "(env.get_wrapper_attr('task_space'))"
-                )
+            check_same_space(space, other, f"sub-env {i}{what}")
 
 
 def make_curriculum_vector_env(

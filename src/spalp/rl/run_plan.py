@@ -13,7 +13,13 @@ from pathlib import Path
 from typing import Any
 
 from spalp.records import read_json
-from spalp.rl.config import check_student_sections, config_source, load_config, resolve_config
+from spalp.rl.config import (
+    check_student_sections,
+    check_teacher_sections,
+    config_source,
+    load_config,
+    resolve_config,
+)
 from spalp.rl.profiles import TrainingProfile
 from spalp.rl.run_files import CKPT_DIR, RUN_FILE
 
@@ -84,12 +90,15 @@ def plan_run(
     Imports neither torch nor Stable-Baselines3. ``eval_every`` (when given) must be the run's
     on resume: the checkpoints and evaluation rows already there follow it.
     """
+    from spalp._paths import safe_dir
     from spalp.rl.checkpoints import latest_checkpoint
 
+    safe_dir(run_dir, run_dir / CKPT_DIR, create=False)  # never read or write through a link
     user_cfg = load_config(config)
     source = config_source(config)
     if config is not None:
         check_student_sections(user_cfg, algo, where=source)
+        check_teacher_sections(user_cfg, teacher_key, where=source)
     settings = {
         "env": profile.name,
         "algo": algo,

@@ -213,7 +213,17 @@ def _train_locked(
     evaluator = Evaluator(profile, plan.cfg, progress=s.progress)
     max_episode_steps = check_env(profile, plan.cfg)
     # Build the teacher before writing anything, so that bad options leave no half-made run.
-    teacher = start_teacher(profile, teacher_key, options, s.seed, plan.checkpoint)
+    try:
+        teacher = start_teacher(profile, teacher_key, options, s.seed, plan.checkpoint)
+    except ValueError as exc:
+        if plan.checkpoint is not None:  # a damaged checkpoint: the message names the file
+            raise
+        where = (
+            f"the {profile.name} profile's {teacher_key} teacher"
+            if plan.source == "no config"
+            else f"{plan.source}, [teacher] / [teacher.{teacher_key}]"
+        )
+        raise ValueError(f"{where}: {exc}") from None
     log = evaluator.log(run_dir / EVAL_FILE)  # reads and checks the rows already there
     check_device(plan.cfg[s.algo]["device"], plan.device_source(s.algo))  # imports torch
     with using_torch_threads(s.torch_threads):

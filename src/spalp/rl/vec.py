@@ -58,10 +58,11 @@ from spalp.rl.wrappers import (
     _ECHO_ATOL,
     TaskQueueWrapper,
     build_env,
+    check_same_space,
     check_teacher,
     tasks_in_flight,
 )
-from spalp.schema import N_ENVS, check_value
+from spalp.schema import N_ENVS, check_int, check_value
 
 __all__ = ["CurriculumVecEnv", "make_curriculum_vec_env"]
 
@@ -277,6 +278,10 @@ def make_curriculum_vec_env(
         raise ValueError(f"vec_env must be one of {VEC_ENV_KINDS}, got {vec_env!r}")
     if not (isinstance(env, str) or callable(env)):
         raise TypeError(f"env must be a Gymnasium id or a factory, got {env!r}")
+    if seed is not None:
+        seed = check_int("make_curriculum_vec_env seed", seed, ge=0)
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise TypeError(f"make_curriculum_vec_env env_kwargs must be a dict, got {env_kwargs!r}")
     if worker_states is not None:
         if len(worker_states) != n_envs:
             raise ValueError(f"{len(worker_states)} worker states for n_envs = {n_envs} workers")
@@ -289,8 +294,14 @@ def make_curriculum_vec_env(
         venv: VecEnv = DummyVecEnv(fns)  # type: ignore[arg-type]
     else:
         venv = SubprocVecEnv(fns, start_method=start_method)  # type: ignore[arg-type]
+    try:
+        for i, declared in enumerate(venv.env_method("declared_task_space")):
+            check_same_space(teacher.task_space, declared, f"worker {i}'s env declares")
+    except BaseException:
+        venv.close()
+        raise
     if seed is not None:
-        venv.seed(int(seed))
+        venv.seed(seed)
     return CurriculumVecEnv(venv, teacher)
 
 

@@ -33,6 +33,7 @@ from spalp.teachers._checks import get_int
 __all__ = [
     "CurriculumWrapper",
     "TaskQueueWrapper",
+    "check_same_space",
     "check_task_echo",
     "check_teacher",
     "space_mismatch",
@@ -89,6 +90,18 @@ def check_teacher(teacher: Any, where: str) -> TaskSpace:
             f"{type(teacher).__name__}: {shown}"
         )
     return space
+
+
+def check_same_space(teacher_space: TaskSpace, other: TaskSpace | None, what: str) -> None:
+    """``ValueError`` unless ``other`` (the task space ``what`` declares, ``None``: none) has the
+    teacher's bounds: an env would otherwise be handed tasks it was not built for."""
+    problem = None if other is None else space_mismatch(teacher_space, other)
+    if problem is not None:
+        raise ValueError(
+            f"the teacher's task space {teacher_space!r} differs from the task space {what}, "
+            f"{other!r}: {problem}; build the teacher on the env's task space "
+            "(env.get_wrapper_attr('task_space'))"
+        )
 
 
 def space_mismatch(teacher_space: TaskSpace, env_space: TaskSpace) -> str | None:
