@@ -37,6 +37,7 @@ def _cmd_toy(args: argparse.Namespace) -> int:
     check_specs(specs, cfg.where("teacher", "teacher_options"))
     result = run_sweep(specs, cfg["out"], jobs=cfg["jobs"], progress=not args.quiet)
     _print_table(result.summaries, cfg["out"])
+    _write_data(Path(cfg["out"]), "runs")
     print(f"\n{len(result.summaries)} runs in {cfg['out']} ({result.skipped} already done)")
     return _report_failures(result)
 
@@ -62,6 +63,19 @@ def _print_table(summaries: list[dict[str, Any]], out: str | Path) -> None:
     table = format_table(aggregate_rows(rows, metrics=metrics), metrics, DEFAULT_BY)
     atomic_write_text(Path(out) / TABLE, table)
     print(table, end="")
+
+
+def _write_data(out: Path, name: str, splits: dict[str, Path] | None = None) -> list[Path]:
+    """``<out>/data/<name>.csv`` (one row per finished run) and ``<name>_curves.csv``: the
+    results as data (:mod:`spalp.experiments.data`); ``splits``: split -> sweep directory."""
+    from spalp._paths import safe_dir
+    from spalp.experiments.data import curve_rows, run_rows, write_data
+
+    runs, curves = [], []
+    for split, sweep_dir in (splits or {"all": out}).items():
+        runs += run_rows(sweep_dir / "runs", split)
+        curves += curve_rows(sweep_dir / "runs", split)
+    return write_data(safe_dir(out, out / "data"), name, runs, curves)
 
 
 def _report_failures(result) -> int:
@@ -116,6 +130,7 @@ def _cmd_table1(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     command = "spalp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else None
     table = write_table1(out / "table1.md", result.summaries, command=command)
+    _write_data(out, "table1")
     print(table.read_text(encoding="utf-8"), end="")
     print(f"\n{len(result.summaries)} runs ({result.skipped} already done) in {wall:.0f} s")
     print(f"report: {table}")
@@ -210,6 +225,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter() - start
     _print_table(result.summaries, out)
+    _write_data(Path(out), "runs")
     print(
         f"\n{len(result.summaries)}/{len(result.specs)} runs finished in {out} "
         f"({result.skipped} already done, {wall:.1f} s, backend {backend})"
@@ -334,6 +350,8 @@ def _cmd_beyond(args: argparse.Namespace) -> int:
     except PhaseFailedError as exc:
         print(f"spalp reproduce: error: {exc}", file=sys.stderr)
         return 1
+    out = Path(args.out)
+    _write_data(out, "beyond", {"tuning": out / "tuning", "heldout": out / "heldout"})
     print(report.read_text(encoding="utf-8"), end="")
     print(f"report: {report}")
     if not args.no_plots:

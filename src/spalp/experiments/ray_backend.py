@@ -170,18 +170,7 @@ def run_ray(
             f"the ray backend needs Ray: pip install 'spalp-rl[ray]' ({exc})"
         ) from exc
     resources = {"cpus": 1.0, "gpus": 0.0, **(resources or {})}
-    started = False
-    if not ray.is_initialized():
-        local = address in (None, "local")
-        # "local": a new instance whatever RAY_ADDRESS or a stale ray_current_cluster file says.
-        kwargs: dict[str, Any] = {"address": "local" if local else address, "log_to_driver": False}
-        if local:
-            kwargs["num_cpus"] = jobs
-            kwargs["include_dashboard"] = False  # nothing to look at for a sweep's lifetime
-            if temp_dir is not None:
-                kwargs["_temp_dir"] = str(Path(temp_dir).resolve())
-        ray.init(**kwargs)
-        started = True
+    started = _init(ray, address, jobs, temp_dir)
     task_options: dict[str, Any] = {
         "num_cpus": resources["cpus"],
         "max_retries": max_retries,  # system failures only:
@@ -220,6 +209,22 @@ def run_ray(
         if started:
             ray.shutdown()
     return failures
+
+
+def _init(ray: Any, address: str | None, jobs: int | None, temp_dir: str | None) -> bool:
+    """Connect to Ray unless this process already is; whether this call started it."""
+    if ray.is_initialized():
+        return False
+    local = address in (None, "local")
+    # "local": a new instance whatever RAY_ADDRESS or a stale ray_current_cluster file says.
+    kwargs: dict[str, Any] = {"address": "local" if local else address, "log_to_driver": False}
+    if local:
+        kwargs["num_cpus"] = jobs
+        kwargs["include_dashboard"] = False  # nothing to look at for a sweep's lifetime
+        if temp_dir is not None:
+            kwargs["_temp_dir"] = str(Path(temp_dir).resolve())
+    ray.init(**kwargs)
+    return True
 
 
 def _finish(

@@ -1,0 +1,175 @@
+"""Results as data: the finished runs of a sweep as two small CSV files, and back.
+
+The run directories behind a results document are large (a replay buffer, every fit's mixture);
+the numbers its tables show are not. :func:`write_data` keeps, for every finished run under a
+folder, one row of ``<name>.csv``::
+
+    run, split, kind, env, teacher, teacher_name, teacher_options, env_options, seed, budget,
+    <metric>, <metric>, ...
+
+(``run``: the run directory relative to the folder; ``split``: ``tuning`` / ``heldout`` / ``all``;
+``env`` and ``teacher``: the labels tables group by; ``teacher_options`` / ``env_options``: the
+spec's options as canonical JSON; ``budget``: episodes (toy) or env steps (RL); then every finite
+number of the run's ``summary.json`` but its wall time), and the points of its curve in
+``<name>_curves.csv`` (``run, split, x, metric, value``: the toy's % mastered every 1000 episodes).
+Floats are written with ``repr``, so reading them back gives the same bits: tables regenerated
+from the data equal those made from the run directories. :func:`read_data` reads a run table,
+:func:`summaries` turns its rows back into the summaries the table functions take.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from spalp._atomic import atomic_write_text
+from spalp.records import CURVE, find_runs, read_csv, read_run
+
+__all__ = [
+    "RUN_COLUMNS",
+    "SPLITS",
+    "curve_rows",
+    "read_data",
+    "run_rows",
+    "summaries",
+    "write_data",
+]
+
+#: The fixed columns of a run table, before its metrics.
+RUN_COLUMNS = ("run", "split", "kind", "env", "teacher", "teacher_name", "teacher_options",
+               "env_options", "seed", "budget")  # fmt: skip
+#: What a run's ``split`` may be.
+SPLITS = ("all", "tuning", "heldout")
+#: Summary keys that are not metrics (already columns, or not reproducible: the wall time).
+_NOT_METRICS = {"episodes", "seed", "kind", "teacher", "labels", "wall_seconds", "algo"}
+_CURVE_COLUMNS = ("run", "split", "x", "metric", "value")
+
+
+def _canonical(value: Any) -> str:
+    return json.dumps(value if value is not None else {}, sort_keys=True, separators=(",", ":"))
+
+
+def _metrics(summary: dict[str, Any]) -> dict[str, float]:
+    out = {}
+    for key, value in summary.items():
+        if key in _NOT_METRICS or isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        if math.isfinite(value):
+            out[key] = float(value)
+    return out
+
+
+def run_rows(root: str | os.PathLike[str], split: str = "all") -> list[dict[str, Any]]:
+    """One row per finished run below ``root`` (see the module docstring), sorted by ``run``."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+    root = Path(root)
+    rows = []
+    for path in find_runs(root):
+        record = read_run(path)
+        if record.summary is None:
+            continue
+        teacher = record.spec.get("teacher") if isinstance(record.spec, dict) else None
+        options = teacher.get("options", {}) if isinstance(teacher, dict) else {}
+        env = record.spec.get("env") if isinstance(record.spec, dict) else None
+        rows.append({
+            "run": path.relative_to(root).as_posix(), "split": split, "kind": record.kind,
+            "env": record.env, "teacher": record.teacher, "teacher_name": record.teacher_name,
+            "teacher_options": _canonical(options), "env_options": _canonical(env),
+            "seed": record.seed, "budget": record.length, **_metrics(record.summary),
+        })  # fmt: skip
+    return rows
+
+
+def curve_rows(root: str | os.PathLike[str], split: str = "all") -> list[dict[str, Any]]:
+    """The curve points of every finished run below ``root`` (toy runs: ``curve.csv``)."""
+    root = Path(root)
+    rows = []
+    for path in find_runs(root):
+        if not (path / CURVE).is_file() or read_run(path).summary is None:
+            continue
+        curve = read_csv(path / CURVE, required=("episode", "mastered"))
+        run = path.relative_to(root).as_posix()
+        rows += [{"run": run, "split": split, "x": int(x), "metric": "mastered", "value": float(v)}
+                 for x, v in zip(curve["episode"], curve["mastered"], strict=True)]  # fmt: skip
+    return rows
+
+
+def _cell(value: Any) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _csv_text(header: Sequence[str], rows: Iterable[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    for row in rows:
+        writer.writerow([_cell(row[h]) if h in row else "" for h in header])
+    return buf.getvalue()
+
+
+def write_data(
+    data_dir: str | os.PathLike[str],
+    name: str,
+    runs: Sequence[dict[str, Any]],
+    curves: Sequence[dict[str, Any]] = (),
+) -> list[Path]:
+    """Write ``<data_dir>/<name>.csv`` (and ``<name>_curves.csv`` when there are curve points).
+
+    Rows are sorted by ``(split, run)`` so that the files do not depend on the order the runs
+    finished in; metric columns are the sorted union of the rows' metrics.
+    """
+    if not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise ValueError(f"data name must be letters, digits, '-' or '_', got {name!r}")
+    data_dir = Path(data_dir)
+    metrics = sorted({k for r in runs for k in r} - set(RUN_COLUMNS))
+    ordered = sorted(runs, key=lambda r: (r["split"], r["run"]))
+    written = [atomic_write_text(data_dir / f"{name}.csv",
+                                 _csv_text([*RUN_COLUMNS, *metrics], ordered))]  # fmt: skip
+    if curves:
+        points = sorted(curves, key=lambda r: (r["split"], r["run"], r["metric"], r["x"]))
+        written.append(atomic_write_text(data_dir / f"{name}_curves.csv",
+                                         _csv_text(_CURVE_COLUMNS, points)))  # fmt: skip
+    return written
+
+
+def read_data(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The rows of a run table written by :func:`write_data` (metrics as floats, seed and budget
+    as ints); ``ValueError`` naming the file when it is not one."""
+    path = Path(path)
+    with path.open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in RUN_COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path} is not a run table: it lacks {', '.join(missing)}")
+        rows = []
+        for line, raw in enumerate(reader, start=2):
+            try:
+                row = {k: raw[k] for k in RUN_COLUMNS}
+                row["seed"], row["budget"] = int(raw["seed"]), int(raw["budget"])
+                row.update({k: float(v) for k, v in raw.items() if k not in RUN_COLUMNS and v})
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{path} line {line}: {exc}") from None
+            rows.append(row)
+    return rows
+
+
+def summaries(rows: Iterable[dict[str, Any]], split: str | None = None) -> list[dict[str, Any]]:
+    """``summary.json``-like dicts of run-table rows (of one ``split`` if given), as
+    :func:`spalp.experiments.sweep.run_sweep` returns them: labels, seed, episodes, metrics."""
+    out = []
+    for row in rows:
+        if split is not None and row["split"] != split:
+            continue
+        metrics = {k: v for k, v in row.items() if k not in RUN_COLUMNS}
+        out.append({
+            **metrics, "kind": row["kind"], "teacher": row["teacher_name"], "seed": row["seed"],
+            "episodes": row["budget"], "labels": {"env": row["env"], "teacher": row["teacher"]},
+        })  # fmt: skip
+    return out

@@ -1,0 +1,90 @@
+"""Results as data: the per-run CSV files give back the tables the run directories give."""
+
+from __future__ import annotations
+
+import pytest
+
+from spalp.cli import main
+from spalp.experiments import toy  # noqa: F401 (registers the toy run kind)
+from spalp.experiments.config import sweep_config
+from spalp.experiments.data import curve_rows, read_data, run_rows, summaries, write_data
+from spalp.experiments.sweep import run_sweep
+from spalp.experiments.table1 import table1_markdown
+
+SWEEP = {"kind": "toy", "length": 1500, "seeds": [0, 1],
+         "teachers": ["random", "alp-gmm", {"name": "spalp", "reward_bound": [-0.3, -0.4]}]}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    result = run_sweep(sweep_config(SWEEP).specs, out, jobs=1, progress=False)
+    assert result.ok
+    return out, result.summaries
+
+
+def test_the_data_give_back_the_summaries_tables_use(sweep, tmp_path):
+    out, original = sweep
+    write_data(tmp_path, "t", run_rows(out / "runs"), curve_rows(out / "runs"))
+    rows = read_data(tmp_path / "t.csv")
+    assert len(rows) == len(original) == 8
+    assert table1_markdown(summaries(rows)) == table1_markdown(original)
+    by_run = {(s["labels"]["teacher"], s["seed"]): s for s in original}
+    for s in summaries(rows):
+        o = by_run[(s["labels"]["teacher"], s["seed"])]
+        assert s["final_mastered"] == o["final_mastered"]  # the same bits (repr round trip)
+        assert s["episodes"] == o["episodes"] and s["teacher"] == o["teacher"]
+        assert "wall_seconds" not in s
+
+
+def test_the_files_do_not_depend_on_the_order_of_runs(sweep, tmp_path):
+    out, _ = sweep
+    rows, curves = run_rows(out / "runs"), curve_rows(out / "runs")
+    a = write_data(tmp_path / "a", "t", rows, curves)
+    b = write_data(tmp_path / "b", "t", rows[::-1], curves[::-1])
+    assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
+    text = a[1].read_text().splitlines()
+    assert text[0] == "run,split,x,metric,value"
+    assert len(text) == 1 + 8 * 3  # episodes 0, 1000, 1500 of every run
+
+
+def test_splits_are_kept_apart(sweep, tmp_path):
+    out, _ = sweep
+    rows = run_rows(out / "runs", "tuning") + run_rows(out / "runs", "heldout")
+    write_data(tmp_path, "t", rows)
+    back = read_data(tmp_path / "t.csv")
+    assert len(summaries(back, "tuning")) == len(summaries(back, "heldout")) == 8
+    assert not (tmp_path / "t_curves.csv").exists()
+
+
+@pytest.mark.parametrize("name", ["", "../x", "a b", "a/b"])
+def test_bad_data_names_are_refused(tmp_path, name):
+    with pytest.raises(ValueError, match="data name"):
+        write_data(tmp_path, name, [])
+
+
+def test_a_bad_split_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="split"):
+        run_rows(tmp_path, "test")
+
+
+def test_a_damaged_table_names_the_file_and_line(tmp_path):
+    bad = tmp_path / "t.csv"
+    bad.write_text("run,split\nx,all\n")
+    with pytest.raises(ValueError, match="not a run table"):
+        read_data(bad)
+    from spalp.experiments.data import RUN_COLUMNS
+
+    bad.write_text(",".join(RUN_COLUMNS) + "\n" + ",".join(["x"] * len(RUN_COLUMNS)) + "\n")
+    with pytest.raises(ValueError, match="line 2"):
+        read_data(bad)
+
+
+def test_spalp_toy_leaves_its_data(tmp_path):
+    out = tmp_path / "toy"
+    argv = ["toy", "--teacher", "random", "--episodes", "500", "--seeds", "0", "--jobs", "1",
+            "--quiet", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    (row,) = read_data(out / "data" / "runs.csv")
+    assert row["teacher"] == "random" and row["budget"] == 500 and row["split"] == "all"
+    assert (out / "data" / "runs_curves.csv").is_file()
