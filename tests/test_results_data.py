@@ -11,8 +11,8 @@ from spalp.experiments.data import curve_rows, read_data, run_rows, summaries, w
 from spalp.experiments.sweep import run_sweep
 from spalp.experiments.table1 import table1_markdown
 
-SWEEP = {"kind": "toy", "length": 1500, "seeds": [0, 1],
-         "teachers": ["random", "alp-gmm", {"name": "spalp", "reward_bound": [-0.3, -0.4]}]}  # fmt: skip
+SPALP = {"name": "spalp", "reward_bound": [-0.3, -0.4]}
+SWEEP = {"kind": "toy", "length": 1500, "seeds": [0, 1], "teachers": ["random", "alp-gmm", SPALP]}
 
 
 @pytest.fixture(scope="module")
