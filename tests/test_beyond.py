@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 
 from _helpers import assert_png
@@ -14,7 +16,9 @@ from spalp.experiments.beyond import (
     Protocol,
     choose,
     heldout_specs,
+    mostly_tied,
     only_rows,
+    report,
     run_protocol,
     tuning_specs,
 )
@@ -73,6 +77,12 @@ def test_quick_command_line(tmp_path, capsys):
                  "--quiet"]) == 0  # fmt: skip
     printed = capsys.readouterr().out
     assert "held-out comparison" in printed and (out / "beyond.md").is_file()
+    text = (out / "beyond.md").read_text()
+    # the held-out means table: mean ± SE per row and variant
+    assert "| row | alp-gmm | spalp | spalp-ladder |" in text
+    means = [line for line in text.splitlines() if line.startswith("| d2c20 |") and "±" in line]
+    assert len(means) == 1 and means[0].count("±") == 3, means
+    assert "exact permutation test" in text  # the ties section (no tied comparison here)
     figures = out / "figures"
     assert_png(figures / "curves.png")
     assert_png(figures / "alp_scale.png")
@@ -96,3 +106,34 @@ def test_rows_can_be_chosen_and_unknown_ones_are_refused():
     assert list(only_rows(PROTOCOL, ["d3c8", "d2c20"]).configs) == ["d3c8", "d2c20"]
     with pytest.raises(ValueError, match="unknown row"):
         only_rows(PROTOCOL, ["d9"])
+
+
+def _heldout(values: dict[str, list[float]]) -> list[dict]:
+    return [{"labels": {"env": "d2-linear-notl", "teacher": f"{v}-x"}, "final_mastered": x}
+            for v, xs in values.items() for x in xs]  # fmt: skip
+
+
+@pytest.mark.filterwarnings("ignore:Precision loss:RuntimeWarning")  # Welch on a constant group
+def test_report_gives_means_and_the_exact_test_where_values_tie():
+    chosen = {("alp-gmm", "d2-linear-notl"): {"fit_rate": 50, "max_history": 300},
+              ("spalp", "d2-linear-notl"): {"fit_rate": 50, "reward_bound": -0.3}}  # fmt: skip
+    spalp = [100.0] * 7 + [99.2, 98.4, 99.2]
+    text = report(TINY, chosen, _heldout({"alp-gmm": [100.0] * 10, "spalp": spalp}), "test")
+    se = np.std(spalp, ddof=1) / math.sqrt(10)
+    assert "| row | alp-gmm | spalp |" in text
+    assert f"| d2-linear-notl | 100.00 ± 0.00 | 99.68 ± {se:.2f} |" in text
+    # the differences table as before, then the tied comparison: runs at 100 %, exact p
+    assert "| d2-linear-notl | spalp | -0.32 | [" in text
+    p = 2 * math.comb(17, 7) / math.comb(20, 10)  # the 3 lower values on one side
+    assert f"| d2-linear-notl | spalp | -0.32 | 7/10 | 10/10 | {p:.3g} |" in text
+    assert text.index("Held-out final % mastered") < text.index("Held out: variant minus")
+    assert text.index("Significantly better") < text.index("exact permutation p")
+
+
+def test_only_comparisons_where_most_values_tie_get_the_exact_test():
+    assert mostly_tied([100.0] * 6, [100.0] * 4 + [90.0, 80.0])
+    assert not mostly_tied([100.0] * 5, [100.0] * 5)  # all equal: nothing to test
+    assert not mostly_tied([100.0] * 5, [90.0, 91.0, 92.0, 93.0, 94.0])  # half, not most
+    chosen = {("alp-gmm", "d2-linear-notl"): {}, ("spalp", "d2-linear-notl"): {}}
+    text = report(TINY, chosen, _heldout({"alp-gmm": [20.0, 21.0], "spalp": [19.0, 18.5]}), "t")
+    assert text.rstrip().endswith("none.")

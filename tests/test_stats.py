@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
 from scipy import stats
 
-from spalp.experiments.stats import compare, compare_family, holm
+from spalp.experiments.stats import compare, compare_family, holm, permutation_p, share_at
 
 
 def test_holm_matches_the_textbook_procedure():
@@ -51,3 +53,64 @@ def test_family_is_holm_corrected():
     raw = [c.p for c in fam.values()]
     assert [c.p_holm for c in fam.values()] == pytest.approx(holm(raw))
     assert all(c.p_holm >= c.p for c in fam.values())
+
+
+def _brute_force_p(a, b):
+    """Every ordering of the pooled values (not only the distinct splits), exact arithmetic."""
+    pooled, k = [Fraction(v) for v in (*a, *b)], len(a)
+
+    def diff(xs):
+        return abs(sum(xs[:k]) / k - sum(xs[k:]) / (len(xs) - k))
+
+    observed = diff(pooled)
+    orders = list(itertools.permutations(pooled))
+    return Fraction(sum(diff(o) >= observed for o in orders), len(orders))
+
+
+@pytest.mark.parametrize(
+    ("a", "b"),
+    [
+        ([100, 100, 100, 96], [100, 100, 100]),  # most values tie at 100
+        ([100, 99, 98], [100, 100, 100, 100]),
+        ([1, 2, 3], [4, 5, 6, 7]),  # the most extreme split and its mirror: p = 2 / 35
+        ([5, 5], [5, 5, 5]),  # all equal: p = 1
+        ([3], [1, 2, 3, 4, 5]),
+    ],
+)
+def test_permutation_p_is_the_exact_enumeration(a, b):
+    assert permutation_p(a, b) == pytest.approx(float(_brute_force_p(a, b)), abs=1e-12)
+    assert permutation_p(b, a) == pytest.approx(permutation_p(a, b), abs=1e-12)
+
+
+def test_permutation_p_matches_scipy_exact_for_equal_sizes():
+    def mean_difference(x, y, axis=-1):
+        return np.mean(x, axis=axis) - np.mean(y, axis=axis)
+
+    rng = np.random.default_rng(2)
+    for a, b in [([100.0] * 4 + [99.2, 98.4], [100.0] * 5 + [99.6]),
+                 (rng.normal(0, 1, 6), rng.normal(1, 1, 6))]:  # fmt: skip
+        ref = stats.permutation_test((a, b), mean_difference, permutation_type="independent",
+                                     n_resamples=np.inf, vectorized=True).pvalue  # fmt: skip
+        assert permutation_p(a, b) == pytest.approx(ref, abs=1e-12)
+    # 10 vs 10, 3 lower values all on one side: C(17, 7) splits put all 3 in a, as many in b
+    a = [100.0] * 7 + [99.2, 98.4, 99.2]
+    b = [100.0] * 10
+    assert permutation_p(a, b) == pytest.approx(2 * math.comb(17, 7) / math.comb(20, 10))
+
+
+def test_permutation_p_refuses_what_it_cannot_enumerate():
+    with pytest.raises(ValueError, match="non-empty"):
+        permutation_p([], [1.0])
+    with pytest.raises(ValueError, match="finite"):
+        permutation_p([1.0, math.inf], [1.0])
+    with pytest.raises(ValueError, match=r"184756 splits, more than max_splits=1000"):
+        permutation_p(range(10), range(10), max_splits=1000)
+    for bad in (0, True, 2.5):
+        with pytest.raises(ValueError, match="max_splits must be a positive integer"):
+            permutation_p([1.0], [2.0], max_splits=bad)
+
+
+def test_share_at_counts_runs_at_the_level():
+    assert share_at([100.0, 99.2, 100.0]) == (2, 3)
+    assert share_at([50.0], level=50.0) == (1, 1)
+    assert share_at([]) == (0, 0)

@@ -10,7 +10,9 @@ An honest protocol in two phases, both through the sweep machinery (resumable, a
 2. **Held out.** The chosen point of each variant runs on the **held-out seeds** (0-9), never used
    for choosing. Each variant is compared with the chosen ALP-GMM of its configuration: the mean
    difference, its 95 % bootstrap interval and Welch's p, Holm-corrected over the family
-   (:mod:`spalp.experiments.stats`).
+   (:mod:`spalp.experiments.stats`). The report gives the held-out mean ± SE of every variant,
+   and where most values of a comparison tie (e.g. most seeds at 100 %), the runs at 100 % per
+   side and the exact permutation test of the difference of means.
 
 The configurations are Table 1's eight rows and the harder rows of ``docs/results/harder_toy.md``
 (calibrated with random and ALP-GMM only). ``--quick`` runs a small version (two rows, two seeds
@@ -29,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from spalp.experiments.runs import RunSpec
-from spalp.experiments.stats import Comparison, compare_family
+from spalp.experiments.stats import Comparison, compare_family, permutation_p, share_at
 from spalp.experiments.table1 import TOY_CONFIGS, env_label
 
 __all__ = [
@@ -37,7 +39,10 @@ __all__ = [
     "QUICK_PROTOCOL",
     "Protocol",
     "choose",
+    "compare_heldout",
     "heldout_specs",
+    "heldout_values",
+    "mostly_tied",
     "only_rows",
     "tuning_specs",
 ]
@@ -176,15 +181,23 @@ def heldout_specs(p: Protocol, chosen: dict[tuple[str, str], dict]) -> list[RunS
     return [_spec(p, v, o, c, s) for (v, c), o in chosen.items() for s in p.heldout_seeds]
 
 
-def compare_heldout(
+def heldout_values(
     p: Protocol, summaries: Sequence[dict[str, Any]]
-) -> dict[str, Comparison]:
-    """``"<row> | <variant>"`` -> the variant against the row's chosen ALP-GMM, Holm-corrected."""
+) -> dict[tuple[str, str], list[float]]:
+    """``(row, variant)`` -> the final % mastered of its held-out runs (in ``summaries`` order)."""
     values: dict[tuple[str, str], list[float]] = {}
     for s in summaries:
         label = s["labels"]["teacher"]
         variant = max((v for v in p.variants if label == v or label.startswith(v + "-")), key=len)
         values.setdefault((s["labels"]["env"], variant), []).append(float(s["final_mastered"]))
+    return values
+
+
+def compare_heldout(
+    p: Protocol, summaries: Sequence[dict[str, Any]]
+) -> dict[str, Comparison]:
+    """``"<row> | <variant>"`` -> the variant against the row's chosen ALP-GMM, Holm-corrected."""
+    values = heldout_values(p, summaries)
     pairs = {
         f"{c} | {v}": (values[(c, v)], values[(c, "alp-gmm")])
         for c in p.configs for v in p.variants
@@ -193,9 +206,61 @@ def compare_heldout(
     return compare_family(pairs)
 
 
+def mostly_tied(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Whether one value holds more than half of the pooled ``a`` and ``b``, not all of them
+    (e.g. most seeds at 100 %): where a bootstrap interval hangs on the few other values."""
+    _, counts = np.unique(np.concatenate([np.asarray(a, float), np.asarray(b, float)]),
+                          return_counts=True)  # fmt: skip
+    return len(counts) > 1 and 2 * counts.max() > counts.sum()
+
+
+def _mean_se(values: Sequence[float]) -> str:
+    v = np.asarray(values, dtype=np.float64)
+    if v.size < 2:
+        return f"{v.mean():.2f} ± n/a"
+    return f"{v.mean():.2f} ± {v.std(ddof=1) / np.sqrt(v.size):.2f}"
+
+
+def _means_lines(p: Protocol, values: dict[tuple[str, str], list[float]]) -> list[str]:
+    variants = list(p.variants)
+    lines = ["", "Held-out final % mastered (mean ± SE over the held-out seeds), per row and "
+             "variant (each variant at its chosen options):", "",
+             "| row | " + " | ".join(variants) + " |", "|---|" + "---:|" * len(variants)]
+    for c in p.configs:
+        cells = [_mean_se(values[(c, v)]) if (c, v) in values else "" for v in variants]
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _ties_lines(
+    family: dict[str, Comparison], values: dict[tuple[str, str], list[float]]
+) -> list[str]:
+    lines = ["", "Comparisons where most values tie (one value holds more than half of the pooled "
+             "held-out values, not all): the runs at 100 % mastered per side and the exact "
+             "permutation test of the difference of means (every split of the pooled values; "
+             "two-sided, not corrected). A bootstrap interval of such a comparison depends on "
+             "which seeds hold the few other values; these do not:", ""]  # fmt: skip
+    rows = []
+    for name, r in family.items():
+        row, variant = name.split(" | ")
+        a, b = values[(row, variant)], values[(row, "alp-gmm")]
+        if not mostly_tied(a, b):
+            continue
+        (ka, na), (kb, nb) = share_at(a), share_at(b)
+        rows.append(f"| {row} | {variant} | {r.difference:+.2f} | {ka}/{na} | {kb}/{nb} | "
+                    f"{permutation_p(a, b):.3g} |")  # fmt: skip
+    if not rows:
+        return [*lines, "none."]
+    return [*lines, "| row | variant | difference | at 100 % (variant) | at 100 % (alp-gmm) | "
+            "exact permutation p |", "|---|---|---:|---:|---:|---:|", *rows]
+
+
 def report(p: Protocol, chosen: dict, heldout: Sequence[dict[str, Any]], command: str) -> str:
-    """The Markdown report: chosen options, held-out means, differences with intervals."""
+    """The Markdown report: chosen options, held-out means (mean ± SE), differences with
+    intervals and Holm-corrected Welch tests, then the comparisons where most values tie with
+    the runs at 100 % and the exact permutation test."""
     family = compare_heldout(p, heldout)
+    values = heldout_values(p, heldout)
     lines = [
         "# SPALP beyond the paper: held-out comparison", "", f"Produced by `{command}`.", "",
         f"Tuning seeds {list(p.tuning_seeds)}, held-out seeds {list(p.heldout_seeds)}, "
@@ -203,6 +268,7 @@ def report(p: Protocol, chosen: dict, heldout: Sequence[dict[str, Any]], command
         "| row | variant | chosen options |", "|---|---|---|",
     ]  # fmt: skip
     lines += [f"| {c} | {v} | `{json.dumps(o, sort_keys=True)}` |" for (v, c), o in chosen.items()]
+    lines += _means_lines(p, values)
     lines += ["", "Held out: variant minus the row's best-tuned ALP-GMM (final % mastered), 95 % "
               "bootstrap interval, Welch p, Holm-corrected p over the family:", "",
               "| row | variant | difference | 95 % interval | p | p (Holm) |",
@@ -215,6 +281,7 @@ def report(p: Protocol, chosen: dict, heldout: Sequence[dict[str, Any]], command
     losses = [n for n, r in family.items() if r.significant and r.difference < 0]
     lines += ["", f"Significantly better than the best-tuned ALP-GMM (Holm p < 0.05): "
               f"{', '.join(wins) or 'none'}; significantly worse: {', '.join(losses) or 'none'}."]
+    lines += _ties_lines(family, values)
     return "\n".join(lines) + "\n"
 
 

@@ -5,17 +5,23 @@ seeds), :func:`compare` gives the difference of means, its 95 % bootstrap interv
 (:func:`scipy.stats.bootstrap`, BCa, resampling each group independently), and Welch's t-test
 p-value; :func:`holm` corrects a family of p-values (Holm-Bonferroni, controlling the family-wise
 error rate), and :func:`compare_family` does both for many comparisons at once.
+
+For groups where most values tie (e.g. most seeds at 100 % mastered), a bootstrap interval depends
+on which resamples happen to hold the few other values; :func:`permutation_p` gives the exact
+permutation test of the difference of means instead (every split of the pooled values, no
+randomness), and :func:`share_at` the share of runs that reach a value (such as 100 %).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Comparison", "compare", "compare_family", "holm"]
+__all__ = ["Comparison", "compare", "compare_family", "holm", "permutation_p", "share_at"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +75,15 @@ def _interval(
     return float(low), float(high)
 
 
+def _groups(a: Sequence[float], b: Sequence[float], what: str) -> tuple[np.ndarray, np.ndarray]:
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if x.ndim != 1 or y.ndim != 1 or not x.size or not y.size:
+        raise ValueError(f"{what} needs two non-empty 1-D groups of values")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ValueError(f"{what} needs finite values")
+    return x, y
+
+
 def compare(
     a: Sequence[float],
     b: Sequence[float],
@@ -81,11 +96,7 @@ def compare(
     bootstrap's resampling, so the same inputs give the same interval."""
     from scipy import stats
 
-    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    if x.ndim != 1 or y.ndim != 1 or not x.size or not y.size:
-        raise ValueError("compare needs two non-empty 1-D groups of values")
-    if not (np.isfinite(x).all() and np.isfinite(y).all()):
-        raise ValueError("compare needs finite values")
+    x, y = _groups(a, b, "compare")
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
     low, high = _interval(x, y, confidence, n_resamples, seed)
@@ -122,3 +133,52 @@ def compare_family(
         name: Comparison(c.n_a, c.n_b, c.difference, c.low, c.high, c.p, q)
         for (name, c), q in zip(results.items(), corrected, strict=True)
     }
+
+
+#: The most splits :func:`permutation_p` enumerates by default (10 + 10 seeds: 184 756).
+MAX_SPLITS = 2_000_000
+
+
+def permutation_p(a: Sequence[float], b: Sequence[float], *, max_splits: int = MAX_SPLITS) -> float:
+    """Exact two-sided permutation test of ``mean(a) - mean(b)``: the share of all
+    ``C(n_a + n_b, n_a)`` ways of splitting the pooled values into groups of ``n_a`` and ``n_b``
+    whose difference of means is at least as far from 0 as the observed one (ties count, with a
+    tolerance of 1e-9 times the pooled values' absolute sum for rounding). Every split is
+    enumerated, so there is no randomness; with equal group sizes the null distribution is
+    symmetric and this equals
+    ``scipy.stats.permutation_test(..., permutation_type="independent", n_resamples=np.inf)``
+    (which enumerates exactly once ``n_resamples`` reaches the number of splits).
+
+    ``ValueError`` for an empty or non-finite group, or more than ``max_splits`` splits.
+    """
+    x, y = _groups(a, b, "permutation_p")
+    if isinstance(max_splits, bool) or not isinstance(max_splits, int) or max_splits < 1:
+        raise ValueError(f"max_splits must be a positive integer, got {max_splits!r}")
+    pooled = np.concatenate([x, y])
+    n, k = pooled.size, x.size
+    splits = math.comb(n, k)
+    if splits > max_splits:
+        raise ValueError(
+            f"permutation_p: {k} + {y.size} values have {splits} splits, more than "
+            f"max_splits={max_splits}; pass a larger max_splits or use a sampled test"
+        )
+    # mean(a) - mean(b) is increasing in sum(a) (the pooled total is fixed): compare sums, each
+    # centred on the sum a group of k would have under equal means.
+    centre = pooled.sum() * k / n
+    observed = abs(x.sum() - centre)
+    tolerance = 1e-9 * float(np.abs(pooled).sum())
+    extreme = 0
+    combos = itertools.combinations(range(n), k)
+    while True:
+        chunk = np.fromiter(itertools.islice(combos, 65_536), dtype=np.dtype((np.intp, k)))
+        if not chunk.size:
+            break
+        sums = pooled[chunk].sum(axis=1)
+        extreme += int(np.count_nonzero(np.abs(sums - centre) >= observed - tolerance))
+    return extreme / splits
+
+
+def share_at(values: Sequence[float], level: float = 100.0) -> tuple[int, int]:
+    """``(how many of values equal level, how many values)``, e.g. runs at 100 % mastered."""
+    v = np.asarray(values, dtype=np.float64)
+    return int(np.count_nonzero(np.isclose(v, level, rtol=0.0, atol=1e-9))), int(v.size)
