@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from spalp.experiments.stats import compare, compare_family, holm, permutation_p, share_at
+from spalp.experiments.stats import (
+    compare,
+    compare_family,
+    holm,
+    max_group_p,
+    permutation_p,
+    share_at,
+)
 
 
 def test_holm_matches_the_textbook_procedure():
@@ -114,3 +121,27 @@ def test_share_at_counts_runs_at_the_level():
     assert share_at([100.0, 99.2, 100.0]) == (2, 3)
     assert share_at([50.0], level=50.0) == (1, 1)
     assert share_at([]) == (0, 0)
+
+
+@pytest.mark.parametrize(
+    ("sizes", "hits", "at_least"),
+    [([5] * 6, 2, 2), ([3, 2, 4], 3, 2), ([3, 2, 4], 4, 3), ([2, 2], 1, 1), ([4, 1], 3, 3)],
+)
+def test_max_group_p_counts_every_placement(sizes, hits, at_least):
+    group = [g for g, n in enumerate(sizes) for _ in range(n)]
+    placements = list(itertools.combinations(range(len(group)), hits))
+    some = sum(max(np.bincount([group[i] for i in c], minlength=len(sizes)), default=0) >= at_least
+               for c in placements)  # fmt: skip
+    assert max_group_p(sizes, hits, at_least) == pytest.approx(some / len(placements), abs=1e-15)
+
+
+def test_max_group_p_of_the_point_mass_look():
+    # 6 teachers x 5 seeds, both solving runs on one teacher: picked after looking, 0.138; the
+    # teacher named in advance would have C(5, 2) / C(30, 2) = 0.023 (Fisher's exact test).
+    assert max_group_p([5] * 6, 2, 2) == pytest.approx(6 * math.comb(5, 2) / math.comb(30, 2))
+    assert f"{max_group_p([5] * 6, 2, 2):.3f}" == "0.138"
+    assert max_group_p([5] * 6, 2, 3) == 0.0 and max_group_p([5] * 6, 0, 0) == 1.0
+    for sizes, hits, at_least in (([], 1, 1), ([0], 0, 1), ([2], 3, 1), ([2], 1.0, 1),
+                                  ([2], 1, True)):  # fmt: skip
+        with pytest.raises(ValueError, match="max_group_p"):
+            max_group_p(sizes, hits, at_least)

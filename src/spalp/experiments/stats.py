@@ -10,6 +10,9 @@ For groups where most values tie (e.g. most seeds at 100 % mastered), a bootstra
 on which resamples happen to hold the few other values; :func:`permutation_p` gives the exact
 permutation test of the difference of means instead (every split of the pooled values, no
 randomness), and :func:`share_at` the share of runs that reach a value (such as 100 %).
+
+A look chosen after seeing the data ("both solving runs are SPDL's") needs the selection in its
+p-value: :func:`max_group_p` is the chance that *some* group holds that many of the successes.
 """
 
 from __future__ import annotations
@@ -21,7 +24,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Comparison", "compare", "compare_family", "holm", "permutation_p", "share_at"]
+__all__ = [
+    "Comparison",
+    "compare",
+    "compare_family",
+    "holm",
+    "max_group_p",
+    "permutation_p",
+    "share_at",
+]
 
 
 @dataclass(frozen=True)
@@ -182,3 +193,36 @@ def share_at(values: Sequence[float], level: float = 100.0) -> tuple[int, int]:
     """``(how many of values equal level, how many values)``, e.g. runs at 100 % mastered."""
     v = np.asarray(values, dtype=np.float64)
     return int(np.count_nonzero(np.isclose(v, level, rtol=0.0, atol=1e-9))), int(v.size)
+
+
+def max_group_p(sizes: Sequence[int], hits: int, at_least: int) -> float:
+    """The chance that some group holds at least ``at_least`` of ``hits`` successes when the
+    successes fall on the ``sum(sizes)`` runs at random (every set of ``hits`` runs equally
+    likely: no group effect), for groups of ``sizes`` runs.
+
+    The p-value of "one group has ``at_least`` of the successes" when that group was picked
+    after looking at the data: e.g. 6 teachers x 5 seeds, 2 solving runs both on one teacher:
+    ``6 * C(5, 2) / C(30, 2) = 0.138``, against ``C(5, 2) / C(30, 2) = 0.023`` (Fisher's exact
+    test) for a teacher named in advance. Exact (integer counts): the placements in which every
+    group holds fewer than ``at_least`` are counted as the coefficient of ``x**hits`` in
+    ``prod_g sum_{j < at_least} C(n_g, j) x**j``.
+    """
+    for name, value in (("hits", hits), ("at_least", at_least)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"max_group_p: {name} must be a non-negative integer, got {value!r}")
+    groups = list(sizes)
+    if not groups or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in groups):
+        raise ValueError(f"max_group_p: sizes must be positive integers, got {sizes!r}")
+    total = sum(groups)
+    if hits > total:
+        raise ValueError(f"max_group_p: hits={hits} is more than the {total} runs")
+    if at_least == 0:
+        return 1.0
+    below = [1]  # below[j]: placements of j successes with every group under at_least so far
+    for n in groups:
+        ways = [math.comb(n, j) for j in range(min(at_least - 1, n) + 1)]
+        below = [sum(below[j - i] * w for i, w in enumerate(ways) if 0 <= j - i < len(below))
+                 for j in range(len(below) + len(ways) - 1)]  # fmt: skip
+    fewer = below[hits] if hits < len(below) else 0
+    placements = math.comb(total, hits)
+    return (placements - fewer) / placements
