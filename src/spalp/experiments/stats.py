@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spalp.schema import check_int
+
 __all__ = [
     "Comparison",
     "compare",
@@ -163,8 +165,7 @@ def permutation_p(a: Sequence[float], b: Sequence[float], *, max_splits: int = M
     ``ValueError`` for an empty or non-finite group, or more than ``max_splits`` splits.
     """
     x, y = _groups(a, b, "permutation_p")
-    if isinstance(max_splits, bool) or not isinstance(max_splits, int) or max_splits < 1:
-        raise ValueError(f"max_splits must be a positive integer, got {max_splits!r}")
+    max_splits = check_int("permutation_p: max_splits", max_splits)
     pooled = np.concatenate([x, y])
     n, k = pooled.size, x.size
     splits = math.comb(n, k)
@@ -207,12 +208,11 @@ def max_group_p(sizes: Sequence[int], hits: int, at_least: int) -> float:
     group holds fewer than ``at_least`` are counted as the coefficient of ``x**hits`` in
     ``prod_g sum_{j < at_least} C(n_g, j) x**j``.
     """
-    for name, value in (("hits", hits), ("at_least", at_least)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise ValueError(f"max_group_p: {name} must be a non-negative integer, got {value!r}")
-    groups = list(sizes)
-    if not groups or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in groups):
-        raise ValueError(f"max_group_p: sizes must be positive integers, got {sizes!r}")
+    hits = check_int("max_group_p: hits", hits, ge=0)
+    at_least = check_int("max_group_p: at_least", at_least, ge=0)
+    groups = [check_int(f"max_group_p: sizes[{i}]", n) for i, n in enumerate(sizes)]
+    if not groups:
+        raise ValueError(f"max_group_p: sizes must hold at least one group, got {sizes!r}")
     total = sum(groups)
     if hits > total:
         raise ValueError(f"max_group_p: hits={hits} is more than the {total} runs")
