@@ -18,7 +18,7 @@ INSTALL = pip install -q --no-build-isolation
 LOCK_VENV := .venv-lock
 LATEST_VENV := .venv-latest
 
-.PHONY: venv venv-all demo test lint bench lock test-latest clean
+.PHONY: venv venv-all demo test lint bench lock test-latest clean results results-check
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -38,6 +38,15 @@ demo: venv
 test: venv-all
 	$(BIN)/ruff check .
 	SPALP_LOCK=$(LOCK_TEST) MPLBACKEND=Agg $(BIN)/python -m pytest -q
+	$(BIN)/python scripts/results_docs.py --check
+
+# The tables of docs/results from the per-run data of docs/results/data/ (scripts/results_docs.py).
+results-check: venv
+	$(BIN)/python scripts/results_docs.py --check
+
+results: venv
+	$(BIN)/python scripts/results_docs.py --write
+	MPLBACKEND=Agg $(BIN)/python scripts/results_docs.py --figures
 
 lint: venv
 	$(BIN)/ruff check .

@@ -88,3 +88,31 @@ def test_spalp_toy_leaves_its_data(tmp_path):
     (row,) = read_data(out / "data" / "runs.csv")
     assert row["teacher"] == "random" and row["budget"] == 500 and row["split"] == "all"
     assert (out / "data" / "runs_curves.csv").is_file()
+
+
+def test_records_from_the_data_carry_their_curves(sweep, tmp_path):
+    from spalp.experiments.data import read_curves, records
+
+    out, _ = sweep
+    write_data(tmp_path, "t", run_rows(out / "runs"), curve_rows(out / "runs"))
+    runs = records(read_data(tmp_path / "t.csv"), read_curves(tmp_path / "t_curves.csv"))
+    assert len(runs) == 8
+    for r in runs:
+        x, y, name = r.curve()
+        on_disk = next((out / "runs").glob(f"*/{r.path.parent.name}/{r.path.name}"))
+        from spalp.records import read_run
+
+        dx, dy, _ = read_run(on_disk).curve()
+        assert name == "episodes" and x.tolist() == dx.tolist() and y.tolist() == dy.tolist()
+
+
+def test_a_damaged_curves_file_is_named(tmp_path):
+    from spalp.experiments.data import read_curves
+
+    bad = tmp_path / "c.csv"
+    bad.write_text("run,x\n")
+    with pytest.raises(ValueError, match="not a curves file"):
+        read_curves(bad)
+    bad.write_text("run,split,x,metric,value\nr,all,zero,mastered,1\n")
+    with pytest.raises(ValueError, match="line 2"):
+        read_curves(bad)

@@ -28,14 +28,19 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from spalp._atomic import atomic_write_text
-from spalp.records import CURVE, find_runs, read_csv, read_run
+from spalp.records import CURVE, RunRecord, find_runs, read_csv, read_run
 
 __all__ = [
     "RUN_COLUMNS",
     "SPLITS",
+    "DataRecord",
     "curve_rows",
+    "read_curves",
     "read_data",
+    "records",
     "run_rows",
     "summaries",
     "write_data",
@@ -172,4 +177,56 @@ def summaries(rows: Iterable[dict[str, Any]], split: str | None = None) -> list[
             **metrics, "kind": row["kind"], "teacher": row["teacher_name"], "seed": row["seed"],
             "episodes": row["budget"], "labels": {"env": row["env"], "teacher": row["teacher"]},
         })  # fmt: skip
+    return out
+
+
+Curves = dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]
+
+
+def read_curves(path: str | os.PathLike[str]) -> Curves:
+    """``{(split, run): (x, value)}`` of a curves file written by :func:`write_data` (one metric,
+    ``mastered``, per toy run; ``ValueError`` naming the file when it is not one)."""
+    path = Path(path)
+    points: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    with path.open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        if list(reader.fieldnames or []) != list(_CURVE_COLUMNS):
+            raise ValueError(f"{path} is not a curves file: its header must be {_CURVE_COLUMNS}")
+        for line, raw in enumerate(reader, start=2):
+            try:
+                point = (float(raw["x"]), float(raw["value"]))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{path} line {line}: {exc}") from None
+            points.setdefault((raw["split"], raw["run"]), []).append(point)
+    return {k: (np.array([x for x, _ in v]), np.array([y for _, y in v]))
+            for k, v in points.items()}  # fmt: skip
+
+
+class DataRecord(RunRecord):
+    """A run known from the data only: a :class:`~spalp.records.RunRecord` whose curve comes
+    from the curves file, so that the figures of :mod:`spalp.plots` draw it as a run directory."""
+
+    points: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
+
+    def curve(self) -> tuple[np.ndarray, np.ndarray, str]:
+        return self.points[0], self.points[1], "episodes"
+
+
+def records(
+    rows: Iterable[dict[str, Any]],
+    curves: Curves,
+    split: str | None = None,
+) -> list[DataRecord]:
+    """One :class:`DataRecord` per run-table row (of one ``split`` if given), with its curve."""
+    out = []
+    for row in rows:
+        if split is not None and row["split"] != split:
+            continue
+        record = DataRecord(
+            path=Path(row["run"]), source="data", kind=row["kind"], env=row["env"],
+            teacher=row["teacher"], teacher_name=row["teacher_name"], seed=row["seed"],
+            length=row["budget"], spec={}, summary=summaries([row])[0],
+        )  # fmt: skip
+        record.points = curves.get((row["split"], row["run"]), (np.zeros(0), np.zeros(0)))
+        out.append(record)
     return out

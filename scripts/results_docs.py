@@ -1,0 +1,180 @@
+"""The tables of docs/results, regenerated from the per-run data in docs/results/data/.
+
+    python scripts/results_docs.py --check    # exit 1 if any table differs from its data
+    python scripts/results_docs.py --write    # rewrite the tables from the data
+    python scripts/results_docs.py --figures  # redraw the documents' figures from the data
+    python scripts/results_docs.py --collect NAME SWEEP_DIR ...   # data/NAME.csv from sweeps
+
+A generated table sits in its document between two markers::
+
+    <!-- results:NAME -->
+    ...
+    <!-- /results:NAME -->
+
+and :data:`BLOCKS` says how ``NAME`` is made from the CSV files alone (never from run
+directories, never by hand). ``--check`` (``make results-check``, run by ``make test``) fails on
+any difference, naming the block; text outside the markers is prose, checked by reading.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from spalp.experiments.data import read_data, summaries
+from spalp.experiments.table1 import table1_markdown
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs" / "results"
+DATA = DOCS / "data"
+
+#: The command that made the Table 1 runs (shown in the generated document).
+TABLE1_COMMAND = "spalp reproduce table1 --n-seeds 3 --episodes 40000 --jobs 2 --out runs/table1"
+
+
+def table1() -> str:
+    """docs/results/table1.md, whole: our Table 1 beside the paper's."""
+    rows = read_data(DATA / "table1.csv")
+    return table1_markdown(summaries(rows), command=TABLE1_COMMAND)
+
+
+#: The candidate rows of docs/results/harder_toy.md, in its order, with their descriptions.
+HARDER_ROWS = {
+    "d2c20": "d = 2, 20 cubes per dimension (`d2c20`)",
+    "d3c8": "d = 3, 8 cubes per dimension (`d3c8`)",
+    "d2c10t4": "d = 2, 10 cubes, 2 irrelevant dimensions (`d2c10t4`, `task_dims = 4`)",
+    "d2c20t4": "d = 2, 20 cubes, 2 irrelevant dimensions (`d2c20t4`)",
+}
+HARDER_TEACHERS = ("random", "alp-gmm", "alp-gmm-fifo2000")
+
+
+def _mean_se(values: list[float]) -> str:
+    v = np.asarray(values, dtype=float)
+    se = v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else float("nan")
+    return f"{v.mean():.2f} ± {se:.2f}"
+
+
+def harder_toy() -> str:
+    """The calibration table of docs/results/harder_toy.md (final % mastered, mean ± SE)."""
+    final: dict[tuple[str, str], list[float]] = {}
+    for row in read_data(DATA / "harder_toy.csv"):
+        final.setdefault((row["env"], row["teacher"]), []).append(row["final_mastered"])
+    lines = ["| configuration | random | ALP-GMM | ALP-GMM, FIFO 2000 | verdict |",
+             "|---|---:|---:|---:|---|"]  # fmt: skip
+    for name, description in HARDER_ROWS.items():
+        cells = [_mean_se(final[(name, t)]) for t in HARDER_TEACHERS]
+        saturated = np.mean(final[(name, "alp-gmm-fifo2000")]) >= 100
+        verdict = "saturates with the FIFO: drop" if saturated else "far from saturation: keep"
+        lines.append(f"| {description} | {' | '.join(cells)} | {verdict} |")
+    return "\n".join(lines)
+
+
+#: block name -> (document, function making the block's text from the data).
+BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
+    "table1": ("table1.md", table1),
+    "harder_toy": ("harder_toy.md", harder_toy),
+}
+
+
+def table1_figures() -> list[Path]:
+    """docs/results/toy/curves.png: % mastered of every Table 1 configuration and teacher."""
+    from spalp.experiments.data import read_curves, records
+    from spalp.plots import plot_curves
+
+    runs = records(read_data(DATA / "table1.csv"), read_curves(DATA / "table1_curves.csv"))
+    return [plot_curves(runs, DOCS / "toy" / "curves.png")]
+
+
+#: The figures the documents show, drawn from the same data by ``--figures`` (``make results``);
+#: not checked byte for byte (matplotlib's output varies with its version and fonts).
+FIGURES: dict[str, Callable[[], list[Path]]] = {"table1": table1_figures}
+
+
+def _block(name: str) -> re.Pattern[str]:
+    return re.compile(
+        rf"(<!-- results:{re.escape(name)} -->\n)(.*?)(<!-- /results:{re.escape(name)} -->)",
+        re.DOTALL,
+    )
+
+
+def regenerate(name: str, text: str) -> str:
+    """``text`` (a document) with block ``name`` made anew; ``ValueError`` without its markers."""
+    pattern = _block(name)
+    if not pattern.search(text):
+        raise ValueError(f"no <!-- results:{name} --> ... <!-- /results:{name} --> markers")
+    body = BLOCKS[name][1]().rstrip("\n") + "\n"
+    return pattern.sub(lambda m: m.group(1) + body + m.group(3), text, count=1)
+
+
+def collect(name: str, sweeps: list[Path]) -> list[Path]:
+    """``data/<name>.csv`` (and its curves) from the finished runs of several sweep folders."""
+    from spalp.experiments.data import curve_rows, run_rows, write_data
+
+    runs, curves = [], []
+    for sweep in sweeps:
+        if not (sweep / "runs").is_dir():
+            raise ValueError(f"{sweep} is not a sweep folder (no runs/ in it)")
+        runs += run_rows(sweep / "runs")
+        curves += curve_rows(sweep / "runs")
+    return write_data(DATA, name, runs, curves)
+
+
+def _shown(path: Path) -> Path:
+    return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    mode = parser.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--check", action="store_true", help="fail on any difference")
+    mode.add_argument("--write", action="store_true", help="rewrite the blocks")
+    mode.add_argument("--figures", action="store_true", help="redraw the figures from the data")
+    mode.add_argument("--collect", nargs="+", metavar=("NAME", "SWEEP_DIR"),
+                      help="write data/NAME.csv from the runs of these sweep folders")  # fmt: skip
+    args = parser.parse_args(argv)
+    if args.collect:
+        if len(args.collect) < 2:
+            parser.error("--collect needs a name and at least one sweep folder")
+        for path in collect(args.collect[0], [Path(d) for d in args.collect[1:]]):
+            print(f"wrote {_shown(path)}")
+        return 0
+    if args.figures:
+        for name, draw in FIGURES.items():
+            for path in draw():
+                print(f"{name}: drew {_shown(path)}")
+        return 0
+    stale = []
+    for name, (doc, _) in BLOCKS.items():
+        path = DOCS / doc
+        old = path.read_text(encoding="utf-8")
+        try:
+            new = regenerate(name, old)
+        except (OSError, ValueError) as exc:
+            print(f"results-check: {path}: block {name}: {exc}", file=sys.stderr)
+            return 2
+        if new == old:
+            continue
+        if args.write:
+            path.write_text(new, encoding="utf-8")
+            print(f"rewrote block {name} of {_shown(path)}")
+        else:
+            stale.append(name)
+            diff = difflib.unified_diff(old.splitlines(), new.splitlines(), str(path),
+                                        f"{path} (from the data)", lineterm="", n=1)  # fmt: skip
+            print("\n".join(list(diff)[:40]), file=sys.stderr)
+    if stale:
+        print(f"results-check: {len(stale)} block(s) differ from their data: {', '.join(stale)}; "
+              "run python scripts/results_docs.py --write", file=sys.stderr)  # fmt: skip
+        return 1
+    print(f"results-check: {len(BLOCKS)} block(s) equal to their data")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,43 @@
+"""scripts/results_docs.py: the tables of docs/results equal what their committed data give."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "results_docs.py"
+_spec = importlib.util.spec_from_file_location("results_docs", SCRIPT)
+docs = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(docs)
+
+
+def test_every_generated_table_equals_its_data(capsys):
+    assert docs.main(["--check"]) == 0
+    assert "equal to their data" in capsys.readouterr().out
+
+
+def test_a_changed_number_is_caught(tmp_path, monkeypatch, capsys):
+    doc = tmp_path / "harder_toy.md"
+    text = (docs.DOCS / "harder_toy.md").read_text(encoding="utf-8")
+    doc.write_text(text.replace("15.88", "15.89"), encoding="utf-8")
+    monkeypatch.setattr(docs, "DOCS", tmp_path)
+    monkeypatch.setattr(docs, "BLOCKS", {"harder_toy": docs.BLOCKS["harder_toy"]})
+    monkeypatch.setattr(docs, "DATA", SCRIPT.parents[1] / "docs" / "results" / "data")
+    assert docs.main(["--check"]) == 1
+    assert "harder_toy" in capsys.readouterr().err
+    assert docs.main(["--write"]) == 0
+    assert doc.read_text(encoding="utf-8") == text
+
+
+def test_a_block_without_markers_is_an_error():
+    with pytest.raises(ValueError, match="markers"):
+        docs.regenerate("table1", "no markers here\n")
+
+
+def test_the_data_draw_the_table1_curves(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    monkeypatch.setattr(docs, "DOCS", tmp_path)
+    (path,) = docs.table1_figures()
+    assert path == tmp_path / "toy" / "curves.png" and path.stat().st_size > 10_000
