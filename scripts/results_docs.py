@@ -22,6 +22,7 @@ import argparse
 import difflib
 import re
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -75,11 +76,6 @@ def harder_toy() -> str:
     return "\n".join(lines)
 
 
-#: block name -> (document, function making the block's text from the data).
-BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
-    "table1": ("table1.md", table1),
-    "harder_toy": ("harder_toy.md", harder_toy),
-}
 
 
 def table1_figures() -> list[Path]:
@@ -91,9 +87,60 @@ def table1_figures() -> list[Path]:
     return [plot_curves(runs, DOCS / "toy" / "curves.png")]
 
 
+BASELINE_ROWS = [f"d{d}-{g}-{tl}" for d in (2, 3) for g in ("linear", "sigmoid")
+                 for tl in ("notl", "tl")]  # fmt: skip
+
+
+def _welch_p(a: np.ndarray, b: np.ndarray) -> float:
+    """Welch's two-sided p of two samples (NaN when neither has variance)."""
+    from scipy import stats
+
+    if a.std() == 0 and b.std() == 0:
+        return float("nan")
+    with warnings.catch_warnings():  # one side constant: scipy's precision note, not an error
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
+def toy_baselines() -> str:
+    """docs/results/toy_baselines.md's table: RIAC and Covar-GMM beside Table 1's random and
+    ALP-GMM (the same seeds), Welch on the per-seed values, Holm over the rows with a p-value."""
+    from spalp.experiments.stats import holm
+
+    final: dict[tuple[str, str], list[float]] = {}
+    for name in ("toy_baselines", "table1"):
+        for row in read_data(DATA / f"{name}.csv"):
+            final.setdefault((row["env"], row["teacher"]), []).append(row["final_mastered"])
+    v = {k: np.asarray(x) for k, x in final.items()}
+    cells = [(row, t) for row in BASELINE_ROWS for t in ("riac", "covar-gmm")]
+    p = [_welch_p(v[c], v[(c[0], "alp-gmm")]) for c in cells]
+    finite = [i for i, x in enumerate(p) if np.isfinite(x)]
+    corrected = dict(zip(finite, holm([p[i] for i in finite]), strict=True))
+    lines = ["| row | teacher | ours (mean ± SE) | random (Table 1) | ALP-GMM (Table 1) | "
+             "vs ALP-GMM | Welch p | p (Holm) |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for i, (row, teacher) in enumerate(cells):
+        ours, alp = v[(row, teacher)], v[(row, "alp-gmm")]
+        pw = f"{p[i]:.3g} | {corrected[i]:.3g}" if i in corrected else "n/a (no variance) |"
+        lines.append(
+            f"| {row} | {teacher} | {_mean_se(list(ours))} (n={ours.size}) | "
+            f"{_mean_se(list(v[(row, 'random')]))} | {_mean_se(list(alp))} | "
+            f"{ours.mean() - alp.mean():+.2f} | {pw} |"
+        )
+    return "\n".join(lines)
+
+
 #: The figures the documents show, drawn from the same data by ``--figures`` (``make results``);
 #: not checked byte for byte (matplotlib's output varies with its version and fonts).
 FIGURES: dict[str, Callable[[], list[Path]]] = {"table1": table1_figures}
+
+
+#: block name -> (document, function making the block's text from the data).
+BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
+    "table1": ("table1.md", table1),
+    "harder_toy": ("harder_toy.md", harder_toy),
+    "toy_baselines": ("toy_baselines.md", toy_baselines),
+}
 
 
 def _block(name: str) -> re.Pattern[str]:
