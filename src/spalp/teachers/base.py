@@ -157,6 +157,49 @@ class Teacher(ABC):
             for listener in tuple(self._fit_listeners):
                 listener(record)
 
+    def sample_batch(self, n: int) -> np.ndarray:
+        """``n`` tasks, float64 array ``(n, d)``: the tasks of ``n`` calls of :meth:`sample`.
+
+        The same stream: a teacher that samples a batch is afterwards in exactly the state of one
+        that called :meth:`sample` ``n`` times. Tasks of a batch do not see each other's episodes
+        (none is fed back in between), as when ``n`` workers start their episodes at once.
+        """
+        n = get_int({"n": n}, "n", where="sample_batch")
+        tasks = np.empty((n, self.task_space.dim), dtype=np.float64)
+        for i in range(n):
+            tasks[i] = self.sample()
+        return tasks
+
+    def update_batch(
+        self, tasks: ArrayLike, rewards: ArrayLike, infos: list[dict[str, Any]] | None = None
+    ) -> None:
+        """Report finished episodes in completion order: :meth:`update` on each, in turn.
+
+        ``tasks``: ``(n, d)`` in task units; ``rewards``: ``(n,)``; ``infos``: ``n`` dicts of
+        keyword information (``{"success": True}``) or ``None``. Every task and reward is checked
+        before the first is fed in: a malformed one raises ``ValueError`` naming its row and
+        leaves the teacher unchanged. Fits happen where the single calls would make them.
+        """
+        if isinstance(tasks, str | bytes) or isinstance(rewards, str | bytes):
+            raise ValueError("update_batch takes an (n, d) array of tasks and n rewards, not text")
+        rows, rewards = list(tasks), list(rewards)
+        infos = [{}] * len(rewards) if infos is None else list(infos)
+        if not len(rows) == len(rewards) == len(infos):
+            raise ValueError(
+                f"update_batch needs as many tasks, rewards and infos: {len(rows)} tasks, "
+                f"{len(rewards)} rewards, {len(infos)} infos"
+            )
+        checked = []
+        for i, (task, reward, info) in enumerate(zip(rows, rewards, infos, strict=True)):
+            try:
+                if not isinstance(info, Mapping):
+                    raise ValueError(f"info must be a dict, got {info!r}")
+                checked.append((self.task_space.check(task), check_reward(reward), info))
+            except ValueError as exc:
+                raise ValueError(f"update_batch row {i}: {exc}") from None
+        for task, reward, info in checked:
+            self.update(task, reward, **info)
+
     def add_fit_listener(self, listener: FitListener) -> None:
         """Call ``listener(record)`` with a :class:`~spalp.teachers.fits.FitRecord` after each
         mixture fit (from inside the :meth:`update` that triggered it, once it is counted).
