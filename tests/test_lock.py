@@ -16,7 +16,10 @@ from packaging.utils import canonicalize_name
 
 ROOT = Path(__file__).resolve().parents[1]
 LOCKS = {"demo": ROOT / "requirements" / "demo.txt", "test": ROOT / "requirements" / "test.txt"}
-EXTRAS = {"demo": ("plot", "progress", "results", "dev"), "test": ("all", "ray", "syllabus", "dev")}
+EXTRAS = {
+    "demo": ("plot", "progress", "results", "dev"),
+    "test": ("all", "ray", "syllabus", "dev", "jax"),
+}
 
 
 def read_lock(path: Path) -> dict[str, str]:
