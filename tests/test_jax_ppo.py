@@ -117,11 +117,14 @@ def test_random_teacher_run_feeds_exactly_the_finished_episodes():
     # Tasks started: the first ones, then a prefix of each queue; all but the n_envs in
     # flight have finished. Each fed task is one of them (exact float64), each at most once.
     assert n_fed > 0
+    # Each finished episode starts the next queued task: rollout r starts the first
+    # len(fed[r]) tasks of its queue.
     started = {tuple(t) for t in spy.drawn[0]}
-    for queue in spy.drawn[1:]:
-        started |= {tuple(t) for t in queue}
+    for queue, (tasks, _, _) in zip(spy.drawn[1:], spy.fed, strict=True):
+        started |= {tuple(t) for t in queue[: len(tasks)]}
     fed_set = {tuple(t) for t in fed}
     assert len(fed_set) == n_fed and fed_set <= started
+    assert len(started - fed_set) == SMALL.n_envs  # the episodes still running
     assert set(map(tuple, spy.drawn[0])) <= fed_set  # the first episodes ended (100 steps)
     # Without crashes before 100 steps, 3 * 256 steps on 2 envs end >= 2 * 7 episodes.
     assert n_fed >= 2 * 7

@@ -52,6 +52,7 @@ from spalp.schema import check_int
 from spalp.teachers._checks import get_bool, get_real
 
 __all__ = [
+    "Batch",
     "PPOConfig",
     "Runner",
     "gae",
@@ -60,6 +61,7 @@ __all__ = [
     "policy",
     "ppo_loss",
     "rollout",
+    "start",
     "train",
     "update",
     "value",
