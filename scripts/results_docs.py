@@ -161,15 +161,9 @@ def regenerate(name: str, text: str) -> str:
 
 def collect(name: str, sweeps: list[Path]) -> list[Path]:
     """``data/<name>.csv`` (and its curves) from the finished runs of several sweep folders."""
-    from spalp.experiments.data import curve_rows, run_rows, write_data
+    from spalp.experiments.data import write_sweep_data
 
-    runs, curves = [], []
-    for sweep in sweeps:
-        if not (sweep / "runs").is_dir():
-            raise ValueError(f"{sweep} is not a sweep folder (no runs/ in it)")
-        runs += run_rows(sweep / "runs")
-        curves += curve_rows(sweep / "runs")
-    return write_data(DATA, name, runs, curves)
+    return write_sweep_data(DATA, name, [("all", sweep) for sweep in sweeps])
 
 
 def _shown(path: Path) -> Path:

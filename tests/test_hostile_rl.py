@@ -17,12 +17,8 @@ from _helpers import rl_cli
 
 pytest.importorskip("stable_baselines3")
 
-PPO_TINY = """
-[ppo]
-n_steps = 32
-batch_size = 16
-n_epochs = 1
-net_arch = [8]
+#: The tables both tiny configs share (tiny episodes and test sets, no TensorBoard).
+_SHARED = """
 [teacher]
 fit_rate = 4
 k_range = [2, 2]
@@ -34,6 +30,13 @@ max_episode_steps = 10
 [logging]
 tensorboard = false
 """
+PPO_TINY = """
+[ppo]
+n_steps = 32
+batch_size = 16
+n_epochs = 1
+net_arch = [8]
+""" + _SHARED
 SAC_TINY = """
 [sac]
 buffer_size = 500
@@ -42,19 +45,9 @@ learning_starts = 16
 train_freq = 1
 net_arch = [8]
 device = "cpu"
-[teacher]
-fit_rate = 4
-k_range = [2, 2]
-[env]
-max_episode_steps = 20
-[evaluation]
-n_tasks = 1
-max_episode_steps = 10
 [checkpoint]
 save_replay_buffer = true
-[logging]
-tensorboard = false
-"""
+""" + _SHARED
 
 
 def _argv(out: Path, algo: str, steps: int = 64, eval_every: int = 32) -> list[str]:

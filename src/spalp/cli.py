@@ -69,13 +69,10 @@ def _write_data(out: Path, name: str, splits: dict[str, Path] | None = None) -> 
     """``<out>/data/<name>.csv`` (one row per finished run) and ``<name>_curves.csv``: the
     results as data (:mod:`spalp.experiments.data`); ``splits``: split -> sweep directory."""
     from spalp._paths import safe_dir
-    from spalp.experiments.data import curve_rows, run_rows, write_data
+    from spalp.experiments.data import write_sweep_data
 
-    runs, curves = [], []
-    for split, sweep_dir in (splits or {"all": out}).items():
-        runs += run_rows(sweep_dir / "runs", split)
-        curves += curve_rows(sweep_dir / "runs", split)
-    return write_data(safe_dir(out, out / "data"), name, runs, curves)
+    sweeps = (splits or {"all": out}).items()
+    return write_sweep_data(safe_dir(out, out / "data"), name, sweeps)
 
 
 def _report_failures(result) -> int:

@@ -215,10 +215,8 @@ class TaskSpace:
         try:
             return _real_array(task)
         except (TypeError, ValueError, OverflowError) as exc:
-            shown = repr(task)
-            shown = shown if len(shown) <= 200 else shown[:200] + "..."
             raise ValueError(
-                f"{what} must be numeric with shape ({self.dim},), got {shown}"
+                f"{what} must be numeric with shape ({self.dim},), got {_shown(task)}"
             ) from exc
 
     def contains(self, task: ArrayLike) -> bool:
@@ -273,6 +271,12 @@ class TaskSpace:
         return f"TaskSpace(low={lo}, high={hi}, names={names})"
 
 
+def _shown(value: Any) -> str:
+    """``repr(value)`` for an error message, cut after 200 characters."""
+    text = repr(value)
+    return text if len(text) <= 200 else text[:200] + "..."
+
+
 def _real_array(value: Any) -> np.ndarray:
     """``value`` as a new float64 array, if it holds real numbers only; ``TypeError`` (or
     ``ValueError`` / ``OverflowError`` from numpy) for strings, bools, complex numbers, ``None``,
@@ -295,18 +299,15 @@ def _bound_array(value: Any, which: str) -> np.ndarray:
     try:
         return _real_array(value)
     except (TypeError, ValueError, OverflowError) as exc:
-        shown = repr(value)
-        shown = shown if len(shown) <= 200 else shown[:200] + "..."
         raise ValueError(
             f"TaskSpace {which} must be a real number or a 1-D sequence of real numbers "
-            f"(not strings, bools or None), got {shown}"
+            f"(not strings, bools or None), got {_shown(value)}"
         ) from exc
 
 
 def _check_names(names: Any) -> tuple[str, ...]:
     """``names`` as a tuple of distinct non-empty strings (a string itself is refused)."""
-    shown = repr(names)
-    shown = shown if len(shown) <= 200 else shown[:200] + "..."
+    shown = _shown(names)
     is_sequence = isinstance(names, Sequence) or (
         isinstance(names, np.ndarray) and names.ndim == 1
     )

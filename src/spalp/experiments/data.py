@@ -24,7 +24,7 @@ import io
 import json
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +43,9 @@ __all__ = [
     "records",
     "run_rows",
     "summaries",
+    "sweep_rows",
     "write_data",
+    "write_sweep_data",
 ]
 
 #: The fixed columns of a run table, before its metrics.
@@ -70,40 +72,74 @@ def _metrics(summary: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def run_rows(root: str | os.PathLike[str], split: str = "all") -> list[dict[str, Any]]:
-    """One row per finished run below ``root`` (see the module docstring), sorted by ``run``."""
+def _finished(root: Path, split: str) -> Iterator[tuple[Path, RunRecord]]:
+    """``(path, record)`` of every finished run below ``root``, each read once."""
     if split not in SPLITS:
         raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
-    root = Path(root)
-    rows = []
     for path in find_runs(root):
         record = read_run(path)
-        if record.summary is None:
-            continue
-        teacher = record.spec.get("teacher") if isinstance(record.spec, dict) else None
-        options = teacher.get("options", {}) if isinstance(teacher, dict) else {}
-        env = record.spec.get("env") if isinstance(record.spec, dict) else None
-        rows.append({
-            "run": path.relative_to(root).as_posix(), "split": split, "kind": record.kind,
-            "env": record.env, "teacher": record.teacher, "teacher_name": record.teacher_name,
-            "teacher_options": _canonical(options), "env_options": _canonical(env),
-            "seed": record.seed, "budget": record.length, **_metrics(record.summary),
-        })  # fmt: skip
-    return rows
+        if record.summary is not None:
+            yield path, record
+
+
+def _run_row(root: Path, path: Path, record: RunRecord, split: str) -> dict[str, Any]:
+    teacher = record.spec.get("teacher") if isinstance(record.spec, dict) else None
+    options = teacher.get("options", {}) if isinstance(teacher, dict) else {}
+    env = record.spec.get("env") if isinstance(record.spec, dict) else None
+    return {
+        "run": path.relative_to(root).as_posix(), "split": split, "kind": record.kind,
+        "env": record.env, "teacher": record.teacher, "teacher_name": record.teacher_name,
+        "teacher_options": _canonical(options), "env_options": _canonical(env),
+        "seed": record.seed, "budget": record.length, **_metrics(record.summary),
+    }  # fmt: skip
+
+
+def _curve_points(root: Path, path: Path, split: str) -> list[dict[str, Any]]:
+    if not (path / CURVE).is_file():
+        return []
+    curve = read_csv(path / CURVE, required=("episode", "mastered"))
+    run = path.relative_to(root).as_posix()
+    return [{"run": run, "split": split, "x": int(x), "metric": "mastered", "value": float(v)}
+            for x, v in zip(curve["episode"], curve["mastered"], strict=True)]  # fmt: skip
+
+
+def sweep_rows(
+    root: str | os.PathLike[str], split: str = "all"
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(run rows, curve points)`` of the finished runs below ``root``, reading each run once."""
+    root = Path(root)
+    runs, curves = [], []
+    for path, record in _finished(root, split):
+        runs.append(_run_row(root, path, record, split))
+        curves += _curve_points(root, path, split)
+    return runs, curves
+
+
+def run_rows(root: str | os.PathLike[str], split: str = "all") -> list[dict[str, Any]]:
+    """One row per finished run below ``root`` (see the module docstring), sorted by ``run``."""
+    root = Path(root)
+    return [_run_row(root, path, record, split) for path, record in _finished(root, split)]
 
 
 def curve_rows(root: str | os.PathLike[str], split: str = "all") -> list[dict[str, Any]]:
     """The curve points of every finished run below ``root`` (toy runs: ``curve.csv``)."""
     root = Path(root)
-    rows = []
-    for path in find_runs(root):
-        if not (path / CURVE).is_file() or read_run(path).summary is None:
-            continue
-        curve = read_csv(path / CURVE, required=("episode", "mastered"))
-        run = path.relative_to(root).as_posix()
-        rows += [{"run": run, "split": split, "x": int(x), "metric": "mastered", "value": float(v)}
-                 for x, v in zip(curve["episode"], curve["mastered"], strict=True)]  # fmt: skip
-    return rows
+    return [p for path, _ in _finished(root, split) for p in _curve_points(root, path, split)]
+
+
+def write_sweep_data(
+    data_dir: str | os.PathLike[str], name: str, sweeps: Iterable[tuple[str, Path]]
+) -> list[Path]:
+    """:func:`write_data` of the finished runs of sweep folders, given as ``(split, folder)``
+    pairs (each folder holding ``runs/``): how a command leaves its results as data."""
+    runs, curves = [], []
+    for split, sweep in sweeps:
+        if not (Path(sweep) / "runs").is_dir():
+            raise ValueError(f"{sweep} is not a sweep folder (no runs/ in it)")
+        more_runs, more_curves = sweep_rows(Path(sweep) / "runs", split)
+        runs += more_runs
+        curves += more_curves
+    return write_data(data_dir, name, runs, curves)
 
 
 def _cell(value: Any) -> str:

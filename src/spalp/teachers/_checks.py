@@ -142,8 +142,7 @@ def check_pcg64_state(state: Any, where: str = "'rng'") -> dict[str, Any]:
         raise ValueError(
             f"{where} field 'state.inc' must be odd (a PCG64 increment), got {inner['inc']!r}"
         )
-    if integer(state["has_uint32"], "has_uint32", 1) not in (0, 1):  # pragma: no cover
-        raise ValueError(f"{where} field 'has_uint32' must be 0 or 1")
+    integer(state["has_uint32"], "has_uint32", 1)  # 0 or 1
     integer(state["uinteger"], "uinteger", 32)
     return dict(state)
 
