@@ -12,6 +12,7 @@ holds files from this list; no other module spells a run file's name:
 ``curve.csv``                 the toy's % mastered curve: ``episode, mastered``
 ``evaluation.csv``            RL test-set evaluations, one row per evaluation: ``step, ...``
 ``reevaluation.csv``          rows of ``spalp evaluate``
+``training.csv``              a ``jax-ppo`` run's PPO iterations: ``step, n_episodes, ...``
 ``test_set.json``             an RL run's test tasks: ``{"metric", "names", "threshold",
                               "sets": {name: [[task], ...]}}`` (task units)
 ``fits.csv``                  one row per teacher fit (:mod:`spalp.records.fits`)
@@ -64,6 +65,7 @@ __all__ = [
     "TABLE",
     "TEACHER_STATE",
     "TEST_SET",
+    "TRAINING",
     "RecordsFormatError",
     "check_format",
     "checkpoint_file",
@@ -87,6 +89,7 @@ CURVE = "curve.csv"
 EVALUATION = "evaluation.csv"
 REEVALUATION = "reevaluation.csv"
 TEST_SET = "test_set.json"
+TRAINING = "training.csv"
 FITS = "fits.csv"
 MIXTURES = "mixtures.npz"
 TEACHER_STATE = "teacher_state.npz"

@@ -70,8 +70,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         "for stump-tracks as in the SPALP paper)",
     )
     p.add_argument(
-        "--algo", choices=ALGOS, default=None,
-        help="the student (default: the profile's, ppo for point-mass, sac otherwise)",
+        "--algo", choices=(*ALGOS, "jax-ppo"), default=None,
+        help="the student (default: the profile's, ppo for point-mass, sac otherwise; jax-ppo: "
+        "PPO in JAX for point-mass, the jax extra)",
     )  # fmt: skip
     p.add_argument("--steps", type=_arg("steps"), required=True, help="total env steps of the run")
     p.add_argument(

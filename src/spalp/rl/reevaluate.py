@@ -44,13 +44,19 @@ def evaluate_run(
 
     run_dir = Path(run_dir)
     stored = read_run_file(run_dir)
+    student = get_student(stored_setting(stored, "algo"))
+    if student.sb3_class is None:
+        raise ValueError(
+            f"{run_dir} is a {student.name} run: it saves no Stable-Baselines3 model to re-run; "
+            "its evaluations are in evaluation.csv"
+        )
     checkpoint = latest_checkpoint(run_dir / CKPT_DIR)
     if checkpoint is None:
         raise ValueError(f"{run_dir} has no checkpoint to evaluate yet")
     n_tasks = check_value(n_tasks, TRAIN_ARGS["n_tasks"], "n_tasks")
     evaluator = _evaluator(stored, n_tasks, progress)
     log = evaluator.log(run_dir / REEVAL_FILE)
-    model_class = get_student(stored_setting(stored, "algo")).model_class()
+    model_class = student.model_class()
     model = load_model_file(model_class, checkpoint["model"])
     result = evaluator(model)
     log.append(int(checkpoint["step"]), result)

@@ -1,10 +1,12 @@
-"""The students ``spalp train`` can train: a registry of Stable-Baselines3 algorithms.
+"""The students ``spalp train`` can train: Stable-Baselines3 algorithms and the JAX PPO student.
 
 A :class:`Student` says how to build a fresh model, how to restore one from a checkpoint, which
 SB3 class loads a saved model for re-evaluation, and how to sample its stochastic actions with a
 ``numpy.random.Generator`` (evaluations never touch torch's generator). Two are registered:
 ``"sac"`` (:mod:`spalp.rl.sac`, off-policy, replay buffer) and ``"ppo"`` (:mod:`spalp.rl.ppo`,
-on-policy). A run's algorithm is a fixed setting of the run (``run.json``'s ``algo``; runs written
+on-policy). A third, ``"jax-ppo"`` (:mod:`spalp.rl.jax_train`, the ``jax`` extra, the point mass
+only), has a training loop of its own: its ``trains`` runs the whole session and its SB3 fields
+are empty. A run's algorithm is a fixed setting of the run (``run.json``'s ``algo``; runs written
 before it existed are SAC runs).
 """
 
@@ -26,19 +28,24 @@ class Student:
     ``new(venv, cfg, n_envs, seed, hold_position=...)`` and ``load(checkpoint, venv, cfg)`` return
     a model; ``sample(model, rng)`` returns ``predict(obs) -> actions`` with sampled actions.
     ``off_policy``: whether it has a replay buffer and a ``learning_starts`` warm-up.
+    ``trains``: for a student with its own loop, ``trains(profile, teacher_key, **session)``
+    runs the session and returns the run directory (the SB3 fields are then ``None``).
     """
 
     name: str
-    sb3_class: str
-    new: Callable[..., Any]
-    load: Callable[..., Any]
-    sample: Callable[[Any, np.random.Generator], Callable[[np.ndarray], np.ndarray]]
+    sb3_class: str | None
+    new: Callable[..., Any] | None
+    load: Callable[..., Any] | None
+    sample: Callable[[Any, np.random.Generator], Callable[[np.ndarray], np.ndarray]] | None
     off_policy: bool
+    trains: Callable[..., Any] | None = None
 
     def model_class(self) -> Any:
         """The SB3 algorithm class (imports Stable-Baselines3)."""
         import stable_baselines3
 
+        if self.sb3_class is None:
+            raise ValueError(f"the {self.name} student saves no Stable-Baselines3 model")
         return getattr(stable_baselines3, self.sb3_class)
 
 
@@ -66,6 +73,8 @@ STUDENTS: dict[str, Student] = {
     "ppo": Student("ppo", "PPO", _lazy("spalp.rl.ppo", "new_model"),
                    _lazy("spalp.rl.ppo", "load_model"), _lazy("spalp.rl.ppo", "ppo_predictor"),
                    off_policy=False),
+    "jax-ppo": Student("jax-ppo", None, None, None, None, off_policy=False,
+                       trains=_lazy("spalp.rl.jax_train", "train_jax")),
 }  # fmt: skip
 
 
@@ -85,7 +94,7 @@ def predictor(
     if rng is None:
         raise ValueError("a stochastic predictor needs a numpy.random.Generator rng")
     for student in STUDENTS.values():
-        if type(model).__name__ == student.sb3_class:
+        if student.sample is not None and type(model).__name__ == student.sb3_class:
             return student.sample(model, rng)
     raise ValueError(f"no registered student trains {type(model).__name__} models")
 

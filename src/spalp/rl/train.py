@@ -172,9 +172,33 @@ def train(
         start_method=start_method, torch_threads=torch_threads,
     )  # fmt: skip
     teacher_key = get_class(teacher_name).name  # canonical name; ValueError if unknown
+    own_loop = _own_loop(session, profile, teacher_key, out)
+    if own_loop is not None:
+        return own_loop
     run_dir = Path(out)
     with run_lock(run_dir, resume=resume):
         return _train_locked(profile, teacher_key, run_dir, session)
+
+
+def _own_loop(
+    s: _Session, profile: TrainingProfile, teacher_key: str, out: Any
+) -> Path | None:
+    """The run of a student with a loop of its own (``jax-ppo``), or ``None`` for SB3 ones."""
+    from spalp.rl.students import get_student
+
+    student = get_student(s.algo)
+    if student.trains is None:
+        return None
+    defaults = {"vec_env": "dummy", "torch_threads": 1, "start_method": None}
+    for name, default in defaults.items():
+        value = getattr(s, name)
+        if value != default:
+            raise ValueError(f"{name} = {value!r} applies to the SB3 students, not {s.algo}")
+    return student.trains(
+        profile, teacher_key, steps=s.steps, eval_every=s.eval_every, n_envs=s.n_envs,
+        seed=s.seed, out=out, reward_bound=s.reward_bound, config=s.config, resume=s.resume,
+        progress=s.progress,
+    )  # fmt: skip
 
 
 def _check_session(**kwargs: Any) -> _Session:
