@@ -41,7 +41,6 @@ Read top to bottom: :meth:`SPDL._sample_unit`, :meth:`SPDL._update`, :meth:`SPDL
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from collections import deque
 from typing import Any
@@ -62,6 +61,7 @@ from spalp.teachers._gaussian import (
     row_norms,
     unpack,
 )
+from spalp.teachers._spdl_params import STD_RANGE_LIMITS, check_std_scale, check_vector, or_default
 from spalp.teachers.base import Teacher, check_reward
 from spalp.teachers.registry import register
 
@@ -80,10 +80,6 @@ ALPHA_CAP, KL_FLOOR = 1e5, 1e-10
 VALUE_EXPONENT = 64
 #: Generic defaults, as fractions of each dimension's range (the point mass's proportions).
 TARGET_STD_RATIO, INIT_STD_RATIO, LOWER_STD_RATIO = 1e-3, 0.25, 0.025
-#: Standard deviations (target, initial, lower bound) must lie within these multiples of their
-#: dimension's range: ratios of two of them, and gaps of means over them, then stay below 1e100,
-#: so the KL divergences and log-densities (which square them) cannot overflow.
-STD_RANGE_LIMITS = (1e-50, 1e50)
 _COUNTERS = ("n_updates", "n_rejected", "n_skipped")
 _BUFFER_KEYS = ("buffer_contexts", "buffer_values", "buffer_rewards")
 
@@ -155,11 +151,11 @@ class SPDL(Teacher):
         seed: int | None = None,
     ):
         super().__init__(task_space, seed=seed)
-        self.target_mean = _check_vector("target_mean", target_mean, task_space, inside=True)
-        self.target_std = _check_vector("target_std", target_std, task_space)
-        self.init_mean = _check_vector("init_mean", init_mean, task_space, inside=True)
-        self.init_std = _check_vector("init_std", init_std, task_space)
-        self.std_lower_bound = _check_vector("std_lower_bound", std_lower_bound, task_space)
+        self.target_mean = check_vector("target_mean", target_mean, task_space, inside=True)
+        self.target_std = check_vector("target_std", target_std, task_space)
+        self.init_mean = check_vector("init_mean", init_mean, task_space, inside=True)
+        self.init_std = check_vector("init_std", init_std, task_space)
+        self.std_lower_bound = check_vector("std_lower_bound", std_lower_bound, task_space)
         self.max_kl = check_real("max_kl", max_kl, low=0.0, open_low=True)
         self.zeta = check_real("zeta", zeta, low=0.0)
         self.alpha_offset = check_int("alpha_offset", alpha_offset, ge=0)
@@ -173,18 +169,18 @@ class SPDL(Teacher):
         width = task_space.high - task_space.low
         centre = task_space.low / 2 + task_space.high / 2
         self._target = (
-            _or_default(self.target_mean, centre, "target_mean"),
-            _or_default(self.target_std, width * TARGET_STD_RATIO, "target_std"),
+            or_default(self.target_mean, centre, "target_mean"),
+            or_default(self.target_std, width * TARGET_STD_RATIO, "target_std"),
         )
         self._init = (
-            _or_default(self.init_mean, centre, "init_mean"),
-            _or_default(self.init_std, width * INIT_STD_RATIO, "init_std"),
+            or_default(self.init_mean, centre, "init_mean"),
+            or_default(self.init_std, width * INIT_STD_RATIO, "init_std"),
         )
-        self._lower_std = _or_default(self.std_lower_bound, width * LOWER_STD_RATIO,
+        self._lower_std = or_default(self.std_lower_bound, width * LOWER_STD_RATIO,
                                       "std_lower_bound")  # fmt: skip
         for name, std in (("target_std", self._target[1]), ("init_std", self._init[1]),
                           ("std_lower_bound", self._lower_std)):  # fmt: skip
-            _check_std_scale(name, std, task_space)
+            check_std_scale(name, std, task_space)
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -487,67 +483,3 @@ def _mean(values: np.ndarray) -> float:
     """The mean of finite ``values``, finite even where their sum would overflow."""
     shift = _exponent(values)
     return _unscaled(float(np.mean(np.ldexp(values, -shift))), shift)
-
-
-def _check_vector(
-    name: str, value: Any, space: TaskSpace, *, inside: bool = False
-) -> tuple[float, ...] | None:
-    """``value`` (``None``, or one finite real per dimension: inside the bounds with ``inside``,
-    else > 0) as a tuple of floats."""
-    d = space.dim
-    what = "inside the task bounds" if inside else "> 0"
-    message = f"{name} must be None or {d} finite numbers {what} (one per task dimension)"
-    if value is None:
-        return None
-    if isinstance(value, np.ndarray):
-        items = value.tolist() if value.ndim == 1 and value.dtype.kind in "iuf" else None
-    elif isinstance(value, list | tuple):
-        items = list(value)
-    else:
-        items = None
-    if items is None or len(items) != d:
-        raise ValueError(f"{message}, got {value!r}")
-    for item in items:
-        if isinstance(item, bool | np.bool_) or not isinstance(item, numbers.Real):
-            raise ValueError(f"{message}, got {value!r}")
-    try:
-        out = np.array([float(v) for v in items])
-    except OverflowError:
-        raise ValueError(f"{message}, got {value!r}") from None
-    ok = np.isfinite(out) & ((out >= space.low) & (out <= space.high) if inside else out > 0)
-    if not ok.all():
-        i = int(np.flatnonzero(~ok)[0])
-        low, high, got = float(space.low[i]), float(space.high[i]), float(out[i])
-        bounds = f", allowed [{low!r}, {high!r}]" if inside else ""
-        raise ValueError(
-            f"{message}, got {value!r}: dimension {i} ({space.names[i]}) is {got!r}{bounds}"
-        )
-    return tuple(out.tolist())
-
-
-def _check_std_scale(name: str, std: np.ndarray, space: TaskSpace) -> None:
-    """Standard deviations within :data:`STD_RANGE_LIMITS` times their dimension's range (the
-    limits are 0 and inf where those products underflow or overflow)."""
-    width = space.high - space.low
-    with np.errstate(over="ignore", under="ignore"):
-        low, high = width * STD_RANGE_LIMITS[0], width * STD_RANGE_LIMITS[1]
-    bad = np.flatnonzero((std < low) | (std > high))
-    if bad.size:
-        i = int(bad[0])
-        raise ValueError(
-            f"{name} must lie within {STD_RANGE_LIMITS[0]:g} to {STD_RANGE_LIMITS[1]:g} times "
-            f"the range of its dimension (so that the KL divergences and densities of SPDL stay "
-            f"finite), got {std.tolist()}: dimension {i} ({space.names[i]}) is {float(std[i])!r}, "
-            f"allowed [{float(low[i])!r}, {float(high[i])!r}]"
-        )
-
-
-def _or_default(value: tuple[float, ...] | None, default: np.ndarray, name: str) -> np.ndarray:
-    """``value`` as an array, or the generic ``default`` (which must not underflow to 0)."""
-    if value is not None:
-        return np.array(value)
-    if not (default > 0.0).all() and not name.endswith("mean"):
-        raise ValueError(
-            f"the task space is too narrow for the default {name} (it rounds to 0); pass {name}"
-        )
-    return np.array(default, dtype=np.float64)
