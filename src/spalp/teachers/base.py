@@ -200,6 +200,13 @@ class Teacher(ABC):
         for task, reward, info in checked:
             self.update(task, reward, **info)
 
+    def end_iteration(self) -> None:  # noqa: B027 - a no-op unless a teacher's schedule needs it
+        """The learner calls it after each of its iterations (PPO: after each rollout's episodes
+        were fed); teachers whose schedule counts learner iterations act there.
+
+        The others ignore it: for them it is a no-op that leaves their state unchanged.
+        """
+
     def add_fit_listener(self, listener: FitListener) -> None:
         """Call ``listener(record)`` with a :class:`~spalp.teachers.fits.FitRecord` after each
         mixture fit (from inside the :meth:`update` that triggered it, once it is counted).
