@@ -245,7 +245,7 @@ def test_std_bound_only_while_far_from_the_target() -> None:
     options = {**FAST, "perf_lb": -1e9, "max_kl": 0.5}  # always minimise KL, large steps
     bounded = SPDL(SPACE, **options, kl_threshold=0.0, seed=0)  # the bound always applies
     free = SPDL(SPACE, **options, kl_threshold=1e300, seed=0)  # never
-    for _ in range(8):
+    for _ in range(10):  # 9 updates of KL 0.5 each
         play(bounded, 10)
         play(free, 10)
         assert (np.diag(bounded.chol_) >= np.array([0.2, 0.1875]) * (1 - 1e-9)).all()

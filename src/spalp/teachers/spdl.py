@@ -24,15 +24,20 @@ narrow one at a hard task, at the pace the learner can follow:
     was ever the case, maximise ``P(p_new)``; after, while ``P`` is below it, do not update;
 
   while ``KL(p_old || mu) > kl_threshold`` the entries of ``L``'s diagonal are bounded below by
-  ``std_lower_bound`` (and the start point clipped into that bound). A result is kept if the
-  solver reports success, or else if it satisfies the constraints and bounds and improves the
-  objective; anything else (or anything non-finite) keeps ``p_old``.
+  ``std_lower_bound`` (and the start point clipped into that bound). The trust region, the
+  performance constraint and the bound go to scipy with ``keep_feasible=True``, as the reference
+  passes them. A result is kept if the solver reports success, or else if it satisfies the
+  constraints and bounds and its objective is below the objective at ``p_old`` itself (the
+  unclipped current parameters, as the reference compares); anything else (or anything
+  non-finite) keeps ``p_old``.
 
 Deviations from the reference (``docs/baselines.md`` has the list): the schedule counts episodes,
 not 2048-step batches of environment steps; ``V`` is the observed return by default (the
 reference's ``--true_rewards``); gradients are analytic numpy formulas (the reference: torch
 autograd), the solver's iterations capped at :data:`MAX_SOLVER_ITERATIONS`; huge values are
-scaled by a power of two and log importance weights capped so that every objective stays finite.
+scaled by a power of two and log importance weights capped so that every objective stays finite;
+where the clipped start point lies outside the trust region scipy refuses ``keep_feasible`` with
+a ``ValueError``, which stops the reference's run and here keeps ``p_old`` (``n_rejected``).
 
 Read top to bottom: :meth:`SPDL._sample_unit`, :meth:`SPDL._update`, :meth:`SPDL._step`,
 :meth:`SPDL._solve`.
@@ -263,7 +268,7 @@ class SPDL(Teacher):
             self.n_skipped_ += 1
             self.step_kl_ = 0.0
             return
-        x = self._solve(terms, x0, lower, mode, weight, perf_lb)
+        x = self._solve(terms, (x_old, x0), lower, mode, weight, perf_lb)
         if x is None:
             self.n_rejected_ += 1
             self.step_kl_ = 0.0
@@ -282,13 +287,16 @@ class SPDL(Teacher):
     def _solve(
         self,
         terms: Objectives,
-        x0: np.ndarray,
+        points: tuple[np.ndarray, np.ndarray],
         lower: np.ndarray | None,
         mode: str,
         weight: float,
         perf_lb: float,
     ) -> np.ndarray | None:
-        """The solver's result for ``mode``, or ``None`` when it is to be rejected."""
+        """The solver's result for ``mode`` from the start point ``x0`` of ``points = (x_old,
+        x0)`` (``x_old``: the current parameters, ``x0`` them clipped into the bounds), or
+        ``None`` when it is to be rejected."""
+        x_old, x0 = points
 
         def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
             if mode == "kl":
@@ -299,10 +307,14 @@ class SPDL(Teacher):
                 return weight * kl - value, weight * kl_grad - grad
             return -value, -grad
 
+        # keep_feasible on all three, as the reference passes them. A start point outside the
+        # trust region (only a clipped one can be) makes scipy raise ValueError: p stays.
         constraints = [_constraint(terms.kl_step, -np.inf, self.max_kl)]
-        if mode == "kl":
+        if mode == "kl":  # x0 satisfies it: that is what chose this mode
             constraints.append(_constraint(terms.performance, perf_lb, np.inf))
-        bounds = None if lower is None else Bounds(lower, np.full(len(lower), np.inf))
+        bounds = None
+        if lower is not None:
+            bounds = Bounds(lower, np.full(len(lower), np.inf), keep_feasible=True)
         options = {"gtol": GTOL, "xtol": XTOL, "maxiter": MAX_SOLVER_ITERATIONS}
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")  # BFGS and barrier warnings on tiny problems
@@ -318,10 +330,12 @@ class SPDL(Teacher):
                 return None
             if result.success:
                 return x
+            # The reference's fallback: constraints and bounds hold, and the objective improved
+            # on the current, unclipped parameters (not on the start point).
             feasible = terms.kl_step(x)[0] <= self.max_kl
             feasible &= lower is None or bool((x >= lower).all())
             feasible &= mode != "kl" or terms.performance(x)[0] >= perf_lb
-            return x if feasible and objective(x)[0] < objective(x0)[0] else None
+            return x if feasible and objective(x)[0] < objective(x_old)[0] else None
 
     def _usable(self, x: np.ndarray) -> bool:
         """A finite result whose Gaussian is finite with a positive diagonal and a finite KL
@@ -451,8 +465,10 @@ class SPDL(Teacher):
 
 
 def _constraint(term: Any, low: float, high: float) -> NonlinearConstraint:
-    """The constraint ``low <= term(x)[0] <= high`` with the term's gradient as Jacobian."""
-    return NonlinearConstraint(lambda x: term(x)[0], low, high, jac=lambda x: term(x)[1][None, :])
+    """The constraint ``low <= term(x)[0] <= high`` with the term's gradient as Jacobian, kept
+    feasible along the solver's iterates (``keep_feasible=True``, the reference's)."""
+    return NonlinearConstraint(lambda x: term(x)[0], low, high,
+                               jac=lambda x: term(x)[1][None, :], keep_feasible=True)  # fmt: skip
 
 
 def _value_of(reward: float, info: dict[str, Any]) -> float:
