@@ -50,8 +50,9 @@ POINT_MASS = {
     "init_std": [2.0, 1.875],
     "std_lower_bound": [0.2, 0.1875],
 }
-#: Frequent updates on few episodes, so that the tests stay fast.
-FAST = {**POINT_MASS, "update_every": 10, "offset": 2}
+#: Frequent updates on few episodes, so that the tests stay fast: iterations of 10 episodes,
+#: the first update at the end of the second (iterations count from 0, so offset 1).
+FAST = {**POINT_MASS, "update_every": 10, "offset": 1}
 Reward = Callable[[np.ndarray, int], float]
 
 
@@ -175,29 +176,39 @@ def spy_steps(monkeypatch: pytest.MonkeyPatch) -> list[tuple[np.ndarray, np.ndar
 
 
 def test_schedule_first_update_sees_everything_then_one_iteration(monkeypatch) -> None:
+    # Iterations count from 0, as the reference's PPO callback: offset 3 updates first at the
+    # end of the 4th iteration (episode 40), then at the end of every one.
     calls = spy_steps(monkeypatch)
     t = SPDL(SPACE, **POINT_MASS, update_every=10, offset=3, seed=0)
-    tasks = play(t, 29)
-    assert calls == [] and len(t.buffer_) == 29 and t.n_updates_ == 0
-    tasks = np.vstack([tasks, play(t, 1, start=29)])
+    tasks = play(t, 39)
+    assert calls == [] and len(t.buffer_) == 39 and t.n_updates_ == 0 and t.n_iterations == 3
+    tasks = np.vstack([tasks, play(t, 1, start=39)])
     assert len(calls) == 1 and len(t.buffer_) == 0 and t.n_updates_ == 1
     np.testing.assert_array_equal(calls[0][0], tasks)  # task units, in order
     np.testing.assert_array_equal(calls[0][1], [easy_right(x, 0) for x in tasks])
-    play(t, 25, start=30)
-    assert [len(c[0]) for c in calls] == [30, 10, 10] and len(t.buffer_) == 5
-    assert t.metrics()["buffer_size"] == 5.0
+    play(t, 25, start=40)
+    assert [len(c[0]) for c in calls] == [40, 10, 10] and len(t.buffer_) == 5
+    assert t.metrics()["buffer_size"] == 5.0 and t.n_iterations == 6
+    t.end_iteration()  # a no-op with an int update_every: the episodes end the iterations
+    assert len(calls) == 3 and len(t.buffer_) == 5 and t.n_iterations == 6
 
 
 def test_buffer_is_a_fifo_of_max_buffer(monkeypatch) -> None:
     calls = spy_steps(monkeypatch)
     t = SPDL(SPACE, **POINT_MASS, update_every=10, offset=5, max_buffer=12, seed=0)
-    tasks = play(t, 50)
+    tasks = play(t, 59)
+    assert calls == [] and len(t.buffer_) == 12
+    tasks = np.vstack([tasks, play(t, 1, start=59)])  # the end of the 6th iteration
     assert len(calls) == 1
     np.testing.assert_array_equal(calls[0][0], tasks[-12:])
     assert SPDL(SPACE, offset=0, update_every=3).offset == 0
     t0 = SPDL(SPACE, **POINT_MASS, offset=0, update_every=3, seed=0)
+    t1 = SPDL(SPACE, **POINT_MASS, offset=1, update_every=3, seed=0)
     play(t0, 3)
-    assert t0.n_updates_ == 1  # offset 0 and 1 both update at the end of the first iteration
+    play(t1, 3)
+    assert (t0.n_updates_, t1.n_updates_) == (1, 0)  # offset 0: the end of the first iteration
+    play(t1, 3)
+    assert t1.n_updates_ == 1  # offset 1: the end of the second
 
 
 def test_value_hook_replaces_the_reward(monkeypatch) -> None:
@@ -257,7 +268,7 @@ def test_std_bound_only_while_far_from_the_target() -> None:
 def run_tracked(t: SPDL, updates: int, reward: Reward = easy_right) -> list[tuple[float, float]]:
     """Play ``updates`` iterations; (KL to target, KL(old || new)) after each update."""
     out = []
-    play(t, t.update_every * (max(t.offset, 1) - 1))
+    play(t, t.update_every * t.offset)  # iterations 0 to offset - 1: no update
     for i in range(updates):
         old = (t.mean_, t.chol_)
         play(t, t.update_every, reward, start=i * t.update_every)
@@ -475,7 +486,7 @@ def test_variant_specific_state_checks(tmp_path: Path) -> None:
     with pytest.raises(TeacherStateError, match="'alpha' must be in"):
         Teacher.load(rewrite(spdl_path, _scalar("alpha", 2e5)))
     with pytest.raises(TeacherStateError, match="before update alpha_offset"):
-        Teacher.load(rewrite(spdl_path, _scalar("alpha", 0.5)))  # 3 updates < 10
+        Teacher.load(rewrite(spdl_path, _scalar("alpha", 0.5)))  # 2 updates < 10
     fresh = SPDL(SPACE, seed=5, **FAST)
     fresh.save(tmp_path / "fresh.npz")
     with pytest.raises(TeacherStateError, match="'reached' is set before any update"):
@@ -551,7 +562,7 @@ def test_any_finite_rewards_give_tasks_in_bounds(rewards: list[float], variant: 
 
 def test_tiny_and_huge_task_spaces() -> None:
     for space in (TaskSpace([0.0, 0.0], [1e-300, 1e-300]), TaskSpace([-1e300] * 2, [1e300] * 2)):
-        t = SPDL(space, seed=0, update_every=5, offset=1, perf_lb=0.5)
+        t = SPDL(space, seed=0, update_every=5, offset=0, perf_lb=0.5)
         centre = space.low[0] / 2 + space.high[0] / 2
         play(t, 30, lambda x, i, centre=centre: float(x[0] < centre))
         assert t.n_updates_ == 6 and np.isfinite(gaussian(t)).all()
@@ -576,4 +587,5 @@ def test_toy_command_runs_spdl(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     assert code == 0 and "spdl" in capsys.readouterr().out
     (state,) = out.rglob(TEACHER_STATE)
     teacher = Teacher.load(state)
-    assert type(teacher) is SPDL and teacher.n_episodes_ == 300 and teacher.n_updates_ == 11
+    # 15 iterations of 20 episodes; iterations 5 to 14 (counted from 0) update.
+    assert type(teacher) is SPDL and teacher.n_episodes_ == 300 and teacher.n_updates_ == 10

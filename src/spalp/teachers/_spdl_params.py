@@ -1,4 +1,4 @@
-"""Checks of the SPDL teacher's constructor parameters (vectors, standard deviations).
+"""Checks of the SPDL teacher's constructor parameters (vectors, standard deviations, schedule).
 
 Each raises ``ValueError`` naming the parameter, the value it got and what it allows.
 """
@@ -10,14 +10,30 @@ from typing import Any
 
 import numpy as np
 
+from spalp.schema import check_int
 from spalp.tasks import TaskSpace
 
-__all__ = ["STD_RANGE_LIMITS", "check_std_scale", "check_vector", "or_default"]
+__all__ = ["STD_RANGE_LIMITS", "check_std_scale", "check_update_every", "check_vector",
+           "or_default"]  # fmt: skip
 
 #: Standard deviations (target, initial, lower bound) must lie within these multiples of their
 #: dimension's range: ratios of two of them, and gaps of means over them, then stay below 1e100,
 #: so the KL divergences and log-densities (which square them) cannot overflow.
 STD_RANGE_LIMITS = (1e-50, 1e50)
+
+
+def check_update_every(value: Any) -> int | None:
+    """``update_every``: ``None`` (iterations end at ``end_iteration()``) or an int >= 1
+    (episodes per iteration); bools, floats and strings are refused."""
+    if value is None:
+        return None
+    try:
+        return check_int("update_every", value)
+    except ValueError:
+        raise ValueError(
+            "update_every must be None (an iteration ends at each end_iteration() call of the "
+            f"learner) or an integer >= 1 (episodes per iteration), got {value!r}"
+        ) from None
 
 
 def check_vector(

@@ -8,9 +8,12 @@ narrow one at a hard task, at the pace the learner can follow:
 - every ``update(task, reward)`` appends ``(context, V)`` to a FIFO of at most ``max_buffer``
   episodes; ``V`` is the reward (the observed return) unless the call passes ``value=v``, the
   learner's value estimate of the episode's start, which then replaces it;
-- an iteration ends every ``update_every`` episodes; from the ``offset``-th iteration on, each
-  iteration end updates ``p`` from the buffer and empties it (so the first update sees every
-  episode since the start, up to ``max_buffer``);
+- iterations: with an int ``update_every`` one ends every ``update_every`` episodes; with
+  ``update_every=None`` one ends at each :meth:`SPDL.end_iteration` call of the learner (PPO:
+  after each rollout's episodes were fed). They are counted from 0, as the reference's PPO
+  callback counts them: the end of iteration ``offset`` (the ``offset + 1``-th) and of every
+  later one updates ``p`` from the buffer and empties it (so the first update sees every episode
+  since the start, up to ``max_buffer``);
 - the update solves, over the packed vector ``[m, log diag L, the strictly lower entries of L]``
   with ``scipy.optimize.minimize(method="trust-constr")``, under the trust region
   ``KL(p_old || p_new) <= max_kl`` (``P(p) = (1/N) sum_i p(c_i) / p_old(c_i) V_i`` is the
@@ -31,16 +34,17 @@ narrow one at a hard task, at the pace the learner can follow:
   unclipped current parameters, as the reference compares); anything else (or anything
   non-finite) keeps ``p_old``.
 
-Deviations from the reference (``docs/baselines.md`` has the list): the schedule counts episodes,
-not 2048-step batches of environment steps; ``V`` is the observed return by default (the
-reference's ``--true_rewards``); gradients are analytic numpy formulas (the reference: torch
+Deviations from the reference (``docs/baselines.md`` has the list): with an int ``update_every``
+the schedule counts episodes, not 2048-step batches of environment steps; ``V`` is the observed
+return unless the learner passes ``value=`` (the reference's default is the critic's value, its
+``--true_rewards`` the return); gradients are analytic numpy formulas (the reference: torch
 autograd), the solver's iterations capped at :data:`MAX_SOLVER_ITERATIONS`; huge values are
 scaled by a power of two and log importance weights capped so that every objective stays finite;
 where the clipped start point lies outside the trust region scipy refuses ``keep_feasible`` with
 a ``ValueError``, which stops the reference's run and here keeps ``p_old`` (``n_rejected``).
 
-Read top to bottom: :meth:`SPDL._sample_unit`, :meth:`SPDL._update`, :meth:`SPDL._step`,
-:meth:`SPDL._solve`.
+Read top to bottom: :meth:`SPDL._sample_unit`, :meth:`SPDL._update`, :meth:`SPDL.end_iteration`,
+:meth:`SPDL._step`, :meth:`SPDL._solve`.
 """
 
 from __future__ import annotations
@@ -66,7 +70,13 @@ from spalp.teachers._gaussian import (
     row_norms,
     unpack,
 )
-from spalp.teachers._spdl_params import STD_RANGE_LIMITS, check_std_scale, check_vector, or_default
+from spalp.teachers._spdl_params import (
+    STD_RANGE_LIMITS,
+    check_std_scale,
+    check_update_every,
+    check_vector,
+    or_default,
+)
 from spalp.teachers.base import Teacher, check_reward
 from spalp.teachers.registry import register
 
@@ -105,9 +115,15 @@ class SPDL(Teacher):
     max_kl: the trust region, ``KL(p_old || p_new) <= max_kl`` (0.05).
     zeta, alpha_offset: ``spdl`` only: scale of alpha (1.6) and the update from which it is
         non-zero (10: the updates before the 10th have alpha = 0).
-    offset: the iteration of the first update (5; iterations are counted from 1, so 0 and 1 both
-        update at the end of the first).
-    update_every: episodes per iteration (20: the reference's 2048 steps of 100-step episodes).
+    offset: the index of the first iteration that ends with an update, iterations counted from
+        0 as the reference's PPO callback counts them (5: the first update ends the 6th
+        iteration, episode 120 with ``update_every=20``; 0: the first). Earlier versions of
+        spalp counted from 1 (the first update one iteration earlier), so SPDL results of the
+        default settings moved with this change (state files written by them after their first
+        update count one update more and are refused).
+    update_every: episodes per iteration (20: the reference's 2048 steps of 100-step episodes),
+        or ``None``: an iteration ends only when the learner calls :meth:`end_iteration`
+        (episodes then only fill the buffer).
     max_buffer: episodes the FIFO holds at most (1000).
     perf_lb: ``spdl2`` only: the performance threshold, in units of ``V`` (3.5).
     kl_threshold: ``KL(p || mu)`` above which the std bound applies (8000).
@@ -115,7 +131,14 @@ class SPDL(Teacher):
     seed: seed of the context draws.
 
     ``update(task, reward, value=v)`` uses ``v`` (a finite number; ``None`` means none) instead of
-    ``reward`` as the episode's value. An ``update`` that raises leaves the teacher as it was.
+    ``reward`` as the episode's value. The reference's default ``V`` is its critic's value at the
+    episode's first observation (context included), computed at update time for every buffered
+    episode by the critic of that moment (PPO: just after the policy update on the iteration's
+    rollout). spalp's learners that pass ``value=`` (the JAX PPO path) compute the critic's value
+    at the episode's first observation when they feed the episode, so the values of episodes
+    buffered over several iterations come from the critics of their own iterations. Without
+    ``value=``, ``V`` is the reward (the reference's ``--true_rewards``). An ``update`` or
+    :meth:`end_iteration` that raises leaves the teacher as it was.
     """
 
     _param_names = (
@@ -148,7 +171,7 @@ class SPDL(Teacher):
         zeta: float = 1.6,
         alpha_offset: int = 10,
         offset: int = 5,
-        update_every: int = 20,
+        update_every: int | None = 20,
         max_buffer: int = 1000,
         perf_lb: float = 3.5,
         kl_threshold: float = 8000.0,
@@ -165,7 +188,7 @@ class SPDL(Teacher):
         self.zeta = check_real("zeta", zeta, low=0.0)
         self.alpha_offset = check_int("alpha_offset", alpha_offset, ge=0)
         self.offset = check_int("offset", offset, ge=0)
-        self.update_every = check_int("update_every", update_every)
+        self.update_every = check_update_every(update_every)
         self.max_buffer = check_int("max_buffer", max_buffer)
         self.perf_lb = check_real("perf_lb", perf_lb, low=-math.inf)
         self.kl_threshold = check_real("kl_threshold", kl_threshold, low=0.0)
@@ -194,6 +217,7 @@ class SPDL(Teacher):
         self.buffer_: deque[tuple[np.ndarray, float, float]] = deque(maxlen=self.max_buffer)
         for name in _COUNTERS:
             setattr(self, name + "_", 0)
+        self.iterations_ = 0  # ended by end_iteration() (update_every=None only)
         self.reached_ = False
         self.alpha_ = 0.0
         self.performance_ = math.nan  # P at the start point of the last update
@@ -203,6 +227,14 @@ class SPDL(Teacher):
     def covariance(self) -> np.ndarray:
         """The current covariance ``L L^T`` (task units squared)."""
         return self.chol_ @ self.chol_.T
+
+    @property
+    def n_iterations(self) -> int:
+        """Iterations ended so far: ``n_episodes // update_every``, or with
+        ``update_every=None`` the :meth:`end_iteration` calls."""
+        if self.update_every is None:
+            return self.iterations_
+        return self.n_episodes_ // self.update_every
 
     def kl_to_target(self) -> float:
         """``KL(p || mu)`` of the current distribution."""
@@ -222,11 +254,30 @@ class SPDL(Teacher):
     def _update(self, unit_task: np.ndarray, reward: float, info: dict[str, Any]) -> None:
         value = _value_of(reward, info)
         episode = (self.task_space.from_unit(unit_task), value, reward)
-        n = self.n_episodes_ + 1
-        if n % self.update_every or n // self.update_every < self.offset:
+        every, n = self.update_every, self.n_episodes_ + 1
+        if every is None or n % every or n // every - 1 < self.offset:
             self.buffer_.append(episode)
             return
-        rows = [*self.buffer_, episode][-self.max_buffer :]
+        # The end of iteration n // every - 1 (from 0), at or past the offset: an update.
+        self._update_from([*self.buffer_, episode][-self.max_buffer :], ends_iteration=False)
+
+    def end_iteration(self) -> None:
+        """The learner calls it after each of its iterations (PPO: after each rollout's episodes
+        were fed). With ``update_every=None`` it ends an iteration: from iteration ``offset``
+        on (counted from 0) it updates ``p`` from the buffer and empties it (an iteration that
+        found the buffer empty makes no update). With an int ``update_every`` the episodes end
+        the iterations and this is a no-op."""
+        if self.update_every is not None:
+            return
+        if self.iterations_ < self.offset or not self.buffer_:
+            self.iterations_ += 1
+            return
+        self._update_from(list(self.buffer_), ends_iteration=True)
+
+    def _update_from(self, rows: list[tuple[np.ndarray, float, float]], *,
+                     ends_iteration: bool) -> None:  # fmt: skip
+        """Update ``p`` from ``rows`` (context, value, reward), then empty the buffer (and count
+        the iteration if ``ends_iteration``); all or nothing: a raise restores the teacher."""
         contexts = np.array([row[0] for row in rows])
         values = np.array([row[1] for row in rows])
         rewards = np.array([row[2] for row in rows])
@@ -234,6 +285,7 @@ class SPDL(Teacher):
         try:
             self._step(contexts, values, rewards)
             self.buffer_ = deque(maxlen=self.max_buffer)  # emptied at each update
+            self.iterations_ += int(ends_iteration)
         except BaseException:
             self.__dict__.clear()
             self.__dict__.update(saved)
@@ -373,6 +425,8 @@ class SPDL(Teacher):
         scalars: dict[str, Any] = {name: getattr(self, name + "_") for name in _COUNTERS}
         scalars.update(reached=self.reached_, alpha=self.alpha_, performance=self.performance_,
                        step_kl=self.step_kl_)  # fmt: skip
+        if self.update_every is None:  # else the episodes count the iterations
+            scalars["n_iterations"] = self.iterations_
         return scalars
 
     def _set_scalars(self, scalars: dict[str, Any]) -> None:
@@ -382,6 +436,13 @@ class SPDL(Teacher):
         self.alpha_ = get_real(scalars, "alpha", where="scalar")
         self.performance_ = get_real(scalars, "performance", where="scalar")
         self.step_kl_ = get_real(scalars, "step_kl", where="scalar")
+        if self.update_every is None:
+            self.iterations_ = get_int(scalars, "n_iterations", where="scalar")
+        elif "n_iterations" in scalars:
+            raise ValueError(
+                f"scalar 'n_iterations' is kept only with update_every = None; with update_every "
+                f"= {self.update_every} the episodes count the iterations"
+            )
         if not 0.0 <= self.alpha_ <= ALPHA_CAP or (self.variant == "spdl2" and self.alpha_):
             cap = 0.0 if self.variant == "spdl2" else ALPHA_CAP
             raise ValueError(f"scalar 'alpha' must be in [0, {cap}], got {self.alpha_!r}")
@@ -436,19 +497,7 @@ class SPDL(Teacher):
 
     def _check_state(self) -> None:
         """Counters, flag and buffer agree with the schedule after ``n_episodes`` episodes."""
-        n, every = self.n_episodes_, self.update_every
-        iterations = n // every
-        updates = max(0, iterations - max(self.offset, 1) + 1)
-        since = n - iterations * every if updates else n
-        if self.n_updates_ != updates:
-            raise ValueError(
-                f"scalar 'n_updates' is {self.n_updates_}, {n} episodes make {updates} updates"
-            )
-        if len(self.buffer_) != min(since, self.max_buffer):
-            raise ValueError(
-                f"array 'buffer_contexts' holds {len(self.buffer_)} episodes, after {n} episodes "
-                f"the buffer holds {min(since, self.max_buffer)}"
-            )
+        self._check_schedule()
         if self.n_rejected_ + self.n_skipped_ > self.n_updates_:
             raise ValueError("scalars 'n_rejected' + 'n_skipped' exceed 'n_updates'")
         if self.variant == "spdl" and (self.reached_ or self.n_skipped_):
@@ -461,6 +510,43 @@ class SPDL(Teacher):
             raise ValueError(
                 f"scalar 'alpha' is {self.alpha_!r} before update alpha_offset = "
                 f"{self.alpha_offset}"
+            )
+
+    def _check_schedule(self) -> None:
+        """The update count and the buffer's length are those of the schedule (with
+        ``update_every=None``: possible after ``n_iterations`` iterations)."""
+        n, every = self.n_episodes_, self.update_every
+        if every is None:
+            top = max(0, self.iterations_ - self.offset)
+            if self.n_updates_ > top:
+                raise ValueError(
+                    f"scalar 'n_updates' is {self.n_updates_}, {self.iterations_} iterations "
+                    f"with offset {self.offset} make at most {top} updates"
+                )
+            # Before the first update the buffer holds every episode; an update empties it.
+            full, held = min(n, self.max_buffer), len(self.buffer_)
+            if held > full:
+                raise ValueError(
+                    f"array 'buffer_contexts' holds {held} episodes, more than {full} (the {n} "
+                    f"episodes reported so far, at most max_buffer = {self.max_buffer})"
+                )
+            if self.n_updates_ == 0 and held != full:
+                raise ValueError(
+                    f"array 'buffer_contexts' holds {held} episodes, before the first update "
+                    f"the buffer holds all {n} episodes (at most max_buffer = {self.max_buffer})"
+                )
+            return
+        iterations = n // every
+        updates = max(0, iterations - self.offset)  # iterations counted from 0
+        since = n - iterations * every if updates else n
+        if self.n_updates_ != updates:
+            raise ValueError(
+                f"scalar 'n_updates' is {self.n_updates_}, {n} episodes make {updates} updates"
+            )
+        if len(self.buffer_) != min(since, self.max_buffer):
+            raise ValueError(
+                f"array 'buffer_contexts' holds {len(self.buffer_)} episodes, after {n} episodes "
+                f"the buffer holds {min(since, self.max_buffer)}"
             )
 
 
