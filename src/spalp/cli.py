@@ -207,7 +207,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise ValueError(
             f"sweep config {args.config}: a [ray] table ({', '.join(sorted(cfg.ray))}) applies to "
             f"the ray backend only, and this sweep runs on the {backend} backend; use "
-            "--backend ray (or backend = \"ray\" in the file), or drop the table"
+            '--backend ray (or backend = "ray" in the file), or drop the table'
         )
     start = time.perf_counter()
     result = run_sweep(
@@ -261,7 +261,9 @@ def _add_toy_parser(sub: argparse._SubParsersAction) -> None:
     toy = sub.add_parser("toy", help="teachers on the toy hypercube")
     toy.add_argument("--config", help="TOML/YAML/JSON file with the same keys; flags override it")
     toy.add_argument(
-        "--teacher", nargs="+", **_flag(S, "teacher"),
+        "--teacher",
+        nargs="+",
+        **_flag(S, "teacher"),
         help=f"teacher name(s): {', '.join(_teacher_names())}",
     )
     toy.add_argument(
@@ -325,6 +327,9 @@ def _add_table1_parser(sub: argparse._SubParsersAction) -> None:
     bey.add_argument("--quiet", action="store_true")
     bey.add_argument("--no-plots", action="store_true", help="no figures in OUT/figures")
     bey.set_defaults(func=_cmd_beyond)
+    from spalp.experiments.point_mass import add_parser as add_point_mass_parser
+
+    add_point_mass_parser(rep_sub, _cmd_point_mass)
 
 
 def _cmd_beyond(args: argparse.Namespace) -> int:
@@ -360,6 +365,33 @@ def _cmd_beyond(args: argparse.Namespace) -> int:
             print(f"(no figures: {exc}; install the 'plot' extra)", file=sys.stderr)
         else:
             print(f"figures: {figures[0].parent}/ ({len(figures)} files)")
+    return 0
+
+
+def _cmd_point_mass(args: argparse.Namespace) -> int:
+    from spalp.experiments.point_mass import run_point_mass
+
+    seeds = list(range(args.first_seed, args.first_seed + args.n_seeds))
+    out = Path(args.out)
+    try:
+        report = run_point_mass(
+            args.teachers, seeds, iterations=args.iterations, eval_every=args.eval_every,
+            width=args.width, jobs=args.jobs, out=out, progress=not args.quiet,
+        )  # fmt: skip
+    except ValueError as exc:
+        print(f"spalp reproduce point-mass: error: {exc}", file=sys.stderr)
+        return 2
+    print(report.read_text(encoding="utf-8"), end="")
+    print(f"report: {report}\ndata: {out / 'data'}")
+    if not args.no_plots:
+        try:
+            from spalp.plots.point_mass import plot_point_mass
+
+            figure = plot_point_mass(out)
+        except ImportError as exc:
+            print(f"(no figures: {exc}; install the 'plot' extra)", file=sys.stderr)
+        else:
+            print(f"figure: {figure}")
     return 0
 
 

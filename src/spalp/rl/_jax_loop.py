@@ -151,7 +151,8 @@ def _finished(run: RunState, episodes: dict[str, np.ndarray], i: int) -> dict[st
     """Run ``i``'s episodes that ended in the rollout, in completion order (by step, then env)."""
     done = np.asarray(episodes["done"][i]).reshape(-1)
     tickets = np.asarray(episodes["ticket"][i]).reshape(-1)[done]
-    tasks = np.array([run.in_flight.pop(int(t)) for t in tickets]).reshape(len(tickets), -1)
+    tasks = np.array([run.in_flight.pop(int(t)) for t in tickets], np.float64)
+    tasks = tasks.reshape(len(tickets), ENV_PARAMS.task_dim)
     return {
         "tasks": tasks,
         "returns": np.asarray(episodes["ret"][i], np.float64).reshape(-1)[done],
@@ -182,9 +183,7 @@ def _feed(run: RunState, done: dict[str, np.ndarray], values: np.ndarray | None)
         for info, v in zip(infos, values[: len(infos)], strict=False):
             info["value"] = float(v)
     run.teacher.update_batch(done["tasks"], done["returns"], infos)
-    end = getattr(run.teacher, "end_iteration", None)
-    if end is not None:
-        end()
+    run.teacher.end_iteration()
 
 
 def _evaluate_and_checkpoint(state: Any, runs: list[RunState], s: Any, it: int, sets) -> None:

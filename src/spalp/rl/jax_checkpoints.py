@@ -122,10 +122,12 @@ def read_checkpoint(ckpt_dir: Path, step: int, template: Any) -> dict[str, Any]:
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    import zipfile
+
     try:
         with np.load(path, allow_pickle=False) as archive:
             return {name: archive[name] for name in archive.files}
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"checkpoint file {path} is not a readable .npz archive ({exc})") from None
 
 

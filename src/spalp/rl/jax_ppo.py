@@ -384,7 +384,8 @@ def _feed_teacher(teacher: Any, episodes: dict[str, Any], in_flight: dict[int, n
     tickets = np.asarray(episodes["ticket"]).reshape(-1)[done]
     returns = np.asarray(episodes["ret"], dtype=np.float64).reshape(-1)[done]
     success = np.asarray(episodes["success"]).reshape(-1)[done]
-    tasks = np.array([in_flight.pop(int(t)) for t in tickets]).reshape(len(tickets), -1)
+    tasks = np.array([in_flight.pop(int(t)) for t in tickets], np.float64)
+    tasks = tasks.reshape(len(tickets), teacher.task_space.dim)
     teacher.update_batch(tasks, returns, [{"success": bool(s)} for s in success])
     return {
         "n_episodes": len(tickets),

@@ -42,6 +42,7 @@ from spalp.teachers import Teacher, get_class
 __all__ = [
     "ALGO",
     "FIXED",
+    "JAX_TEACHER_OPTIONS",
     "TRAINING_COLUMNS",
     "VALUE_TEACHERS",
     "JaxRun",
@@ -61,6 +62,10 @@ PROFILE = "point-mass"
 #: SPDL's performance estimate, as the reference computes it (``teacher_value="return"`` in
 #: :func:`train_runs` feeds them the observed discounted return only).
 VALUE_TEACHERS = ("spdl",)
+#: Options of the point-mass profile's teachers that differ on this path: SPDL ends its
+#: iterations at each PPO rollout (:meth:`~spalp.teachers.Teacher.end_iteration`), as the
+#: reference's callback does, instead of every 20 episodes.
+JAX_TEACHER_OPTIONS: dict[str, dict[str, Any]] = {"spdl": {"update_every": None}}
 TRAINING_COLUMNS = ("step", "n_episodes", "mean_return", "success_rate", "policy_loss",
                     "value_loss", "entropy")  # fmt: skip
 #: Settings a resumed run must keep.
@@ -114,7 +119,10 @@ def open_run(
 
     profile = get_profile(PROFILE)
     name = get_class(spec.teacher).name
-    options = dict(profile.teacher_options.get(name, {}) if spec.options is None else spec.options)
+    if spec.options is None:
+        options = {**profile.teacher_options.get(name, {}), **JAX_TEACHER_OPTIONS.get(name, {})}
+    else:
+        options = dict(spec.options)
     params = inspect.signature(get_class(name).__init__).parameters
     if "reward_range" in params and "reward_range" not in options:
         options["reward_range"] = list(profile.reward_range)

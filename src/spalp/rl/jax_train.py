@@ -17,6 +17,7 @@ from typing import Any
 
 from spalp.records import SETTINGS
 from spalp.rl.config import config_source, load_config, resolve_config
+from spalp.rl.jax_records import JAX_TEACHER_OPTIONS
 from spalp.rl.profiles import TrainingProfile
 from spalp.rl.teachers import teacher_options
 
@@ -87,6 +88,12 @@ def train_jax(
     _check_sections(user, where)
     cfg = resolve_config(profile.sac, user, profile.ppo)
     options = teacher_options(profile, teacher_key, reward_bound, cfg)
+    given = user.get("teacher", {})
+    own = {**{k: v for k, v in given.items() if not isinstance(v, dict)},
+           **given.get(teacher_key, {})}  # fmt: skip
+    for key, value in JAX_TEACHER_OPTIONS.get(teacher_key, {}).items():
+        if key not in own:  # a value in the config wins
+            options[key] = value
     ppo = ppo_config(cfg["ppo"], n_envs, where)
     run_dir = Path(out)
     if resume and not (run_dir / SETTINGS).is_file():

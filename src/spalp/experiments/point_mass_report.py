@@ -1,0 +1,192 @@
+"""The point-mass comparison as data and as the report its plan asks for.
+
+:func:`collect` turns the finished runs under ``OUT/runs`` into one row per run (the columns of
+:mod:`spalp.experiments.data`, then the metrics of ``docs/results/point_mass_plan.md``) and the
+curve points of every evaluation; :func:`report` makes the Markdown tables from those rows alone,
+so ``scripts/results_docs.py`` regenerates them from the committed CSV. The metrics per run:
+
+- ``final_target_return`` / ``final_target_success``: the last evaluation's target-set mean
+  discounted return / success rate (%); ``final_uniform_return`` / ``final_uniform_success``
+  likewise on the uniform set;
+- ``mean_target_return`` / ``mean_target_success``: the mean over all evaluations;
+- ``solved``: 1.0 when ``final_target_success >= 50`` (%), else 0.0.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spalp.experiments.data import read_data, write_data
+from spalp.experiments.stats import compare_family, holm
+from spalp.records import EVALUATION, find_runs, read_csv, read_json, read_run
+
+__all__ = ["PRIMARY", "SOLVED", "collect", "report", "write_outputs"]
+
+#: A run solves the target gate when its final target success rate (%) is at least this.
+SOLVED = 50.0
+COLUMNS = {"target_return": "mean_discounted_return_target",
+           "target_success": "success_rate_target",
+           "uniform_return": "mean_discounted_return_uniform",
+           "uniform_success": "success_rate_uniform"}  # fmt: skip
+#: The plan's primary pairs (docs/results/point_mass_plan.md).
+PRIMARY = (("spalp", "alp-gmm"), ("alp-gmm", "random"), ("spdl", "random"), ("spdl", "alp-gmm"))
+#: Random splits of the permutation test.
+N_PERMUTATIONS = 100_000
+#: The metrics compared pair by pair (``solved`` by Fisher's exact test, the others by Welch).
+METRICS = ("final_target_return", "solved", "mean_target_return", "mean_target_success")
+
+
+def _row(root: Path, path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]] | None:
+    record = read_run(path)
+    if record.summary is None or record.kind != "point-mass":
+        return None
+    settings = read_json(path / "run.json")
+    cols = read_csv(path / EVALUATION, ("step", *COLUMNS.values()))
+    run = path.relative_to(root).as_posix()
+    row: dict[str, Any] = {
+        "run": run, "split": "all", "kind": "point-mass", "env": "point-mass",
+        "teacher": record.teacher, "teacher_name": record.teacher_name,
+        "teacher_options": json.dumps(settings.get("teacher_options", {}), sort_keys=True,
+                                      separators=(",", ":")),
+        "env_options": "{}", "seed": record.seed, "budget": int(cols["step"][-1]),
+    }  # fmt: skip
+    for name, column in COLUMNS.items():
+        row[f"final_{name}"] = float(cols[column][-1])
+        row[f"mean_{name}"] = float(np.mean(cols[column]))
+    row["solved"] = 1.0 if row["final_target_success"] >= SOLVED else 0.0
+    points = [{"run": run, "split": "all", "x": int(x), "metric": name, "value": float(v)}
+              for name, column in COLUMNS.items()
+              for x, v in zip(cols["step"], cols[column], strict=True)]  # fmt: skip
+    return row, points
+
+
+def collect(out: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(run rows, curve points)`` of the finished point-mass runs under ``out/runs``."""
+    root = Path(out) / "runs"
+    rows, curves = [], []
+    for path in find_runs(root):
+        got = _row(root, path)
+        if got is not None:
+            rows.append(got[0])
+            curves += got[1]
+    if not rows:
+        raise ValueError(f"no finished point-mass run under {root}")
+    return rows, curves
+
+
+def _groups(rows: list[dict[str, Any]], metric: str) -> dict[str, np.ndarray]:
+    out: dict[str, list[float]] = {}
+    for row in sorted(rows, key=lambda r: (r["teacher"], int(r["seed"]))):
+        out.setdefault(str(row["teacher"]), []).append(float(row[metric]))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _bca(values: np.ndarray) -> tuple[float, float]:
+    from scipy import stats
+
+    if values.size < 2 or np.ptp(values) == 0:
+        return float(values.mean()), float(values.mean())
+    res = stats.bootstrap((values,), np.mean, n_resamples=10_000, method="BCa",
+                          random_state=np.random.default_rng(0))  # fmt: skip
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _teacher_table(rows: list[dict[str, Any]]) -> list[str]:
+    lines = ["| teacher | n | final target return [95 % BCa] | mean target return [95 % BCa] | "
+             "solved | mean target success % [95 % BCa] | final uniform return | final "
+             "uniform success % |", "|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    groups = {m: _groups(rows, m) for m in (*METRICS, "final_uniform_return",
+                                            "final_uniform_success")}  # fmt: skip
+    for teacher, final in groups["final_target_return"].items():
+        cells = []
+        for metric in ("final_target_return", "mean_target_return", "mean_target_success"):
+            v = groups[metric][teacher]
+            low, high = _bca(v)
+            cells.append(f"{v.mean():.2f} [{low:.2f}, {high:.2f}]")
+        solved = groups["solved"][teacher]
+        lines.append(
+            f"| {teacher} | {final.size} | {cells[0]} | {cells[1]} | {int(solved.sum())}/"
+            f"{solved.size} | {cells[2]} | {groups['final_uniform_return'][teacher].mean():.2f} "
+            f"| {groups['final_uniform_success'][teacher].mean():.1f} |"
+        )
+    return lines
+
+
+def _fisher_family(groups: dict[str, np.ndarray], pairs: list[tuple[str, str]]) -> list[str]:
+    from scipy import stats
+
+    lines = ["| pair | solved | Fisher p | Holm p |", "|---|---:|---:|---:|"]
+    ps = []
+    for a, b in pairs:
+        x, y = groups[a], groups[b]
+        table = [[int(x.sum()), int(x.size - x.sum())], [int(y.sum()), int(y.size - y.sum())]]
+        ps.append(float(stats.fisher_exact(table).pvalue))
+    for (a, b), p, ph in zip(pairs, ps, holm(ps), strict=True):
+        mark = " (primary)" if (a, b) in PRIMARY else ""
+        lines.append(f"| {a} - {b}{mark} | {int(groups[a].sum())}/{groups[a].size} vs "
+                     f"{int(groups[b].sum())}/{groups[b].size} | {p:.3g} | {ph:.3g} |")  # fmt: skip
+    return lines
+
+
+def _welch_family(groups: dict[str, np.ndarray], pairs: list[tuple[str, str]]) -> list[str]:
+    family = compare_family({f"{a} - {b}": (groups[a], groups[b]) for a, b in pairs})
+    lines = ["| pair | difference [95 % BCa] | Welch p | Holm p | permutation p |",
+             "|---|---:|---:|---:|---:|"]  # fmt: skip
+    for (a, b), c in zip(pairs, family.values(), strict=True):
+        mark = " (primary)" if (a, b) in PRIMARY else ""
+        perm = _permutation_p(groups[a], groups[b])
+        lines.append(f"| {a} - {b}{mark} | {c.difference:+.2f} [{c.low:.2f}, {c.high:.2f}] | "
+                     f"{c.p:.3g} | {c.p_holm:.3g} | {perm:.3g} |")  # fmt: skip
+    return lines
+
+
+def _permutation_p(a: np.ndarray, b: np.ndarray) -> float:
+    """Two-sided permutation test of the difference of means, :data:`N_PERMUTATIONS` random
+    splits from ``default_rng(0)`` (20 + 20 seeds have 1.4e11 splits: too many to enumerate)."""
+    from scipy import stats
+
+    if np.ptp(np.concatenate([a, b])) == 0:
+        return 1.0
+    res = stats.permutation_test(
+        (a, b), lambda x, y, axis: np.mean(x, axis=axis) - np.mean(y, axis=axis),
+        permutation_type="independent", n_resamples=N_PERMUTATIONS, vectorized=True,
+        random_state=np.random.default_rng(0),
+    )  # fmt: skip
+    return float(res.pvalue)
+
+
+def _pairs(teachers: list[str]) -> list[tuple[str, str]]:
+    pairs = []
+    for a, b in itertools.combinations(teachers, 2):
+        pairs.append((a, b) if (b, a) not in PRIMARY else (b, a))
+    return pairs
+
+
+def report(rows: list[dict[str, Any]]) -> str:
+    """The plan's tables (Markdown) from the run rows alone."""
+    teachers = sorted({str(r["teacher"]) for r in rows})
+    pairs = _pairs(teachers)
+    lines = ["Per teacher (means over seeds):", "", *_teacher_table(rows)]
+    for metric in METRICS:
+        groups = _groups(rows, metric)
+        lines += ["", f"**{metric}**, every pair (Holm over the {len(pairs)} pairs):", ""]
+        lines += (
+            _fisher_family(groups, pairs) if metric == "solved" else _welch_family(groups, pairs)
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(out: Path) -> Path:
+    """Write ``out/data/point_mass_jax*.csv`` and ``out/report.md``; returns the report path."""
+    from spalp._atomic import atomic_write_text
+    from spalp.experiments.point_mass import DATA_NAME
+
+    rows, curves = collect(out)
+    written = write_data(Path(out) / "data", DATA_NAME, rows, curves)
+    text = "# Point mass, jax-ppo: the comparison\n\n" + report(read_data(written[0]))
+    return atomic_write_text(Path(out) / "report.md", text)
