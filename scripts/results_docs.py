@@ -130,6 +130,48 @@ def toy_baselines() -> str:
     return "\n".join(lines)
 
 
+def _curve_cells(name: str, metric: str, run: str, digits: int) -> str:
+    from spalp.experiments.data import read_curves
+
+    _, v = read_curves(DATA / f"{name}_curves.csv", metric)[("all", run)]
+    return ", ".join(f"{value:.{digits}f}" for value in v)
+
+
+def _steps(name: str, run: str, metric: str) -> str:
+    from spalp.experiments.data import read_curves
+
+    x, _ = read_curves(DATA / f"{name}_curves.csv", metric)[("all", run)]
+    return f"{int(x[0]) // 1000}k … {int(x[-1]) // 1000}k"
+
+
+#: The single-seed SAC runs of docs/results/README.md: teacher -> (label, run).
+WALKER_RUNS = {"random": "random", "alp-gmm": "alp-gmm", "spalp (r_b = -0.1)": "spalp"}
+
+
+def walker() -> str:
+    """Stump Tracks, SAC, one seed per teacher: % mastered and mean test return per evaluation."""
+    steps = _steps("walker", "random-s0", "percent_mastered")
+    lines = [f"| teacher | % of the 50 test tracks mastered (return > 230) at {steps} steps | "
+             f"mean test return at {steps} |", "|---|---|---|"]  # fmt: skip
+    for label, teacher in WALKER_RUNS.items():
+        run = f"{teacher}-s0"
+        lines.append(f"| {label} | {_curve_cells('walker', 'percent_mastered', run, 0)} | "
+                     f"{_curve_cells('walker', 'mean_return', run, 0)} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def ball() -> str:
+    """Ball catching, SAC, one seed per teacher: catch rates on both test sets per evaluation."""
+    steps = _steps("ball", "random-s0", "catch_rate_target")
+    lines = [f"| teacher | target catch rate (%) at {steps} steps | uniform catch rate (%) at "
+             f"{steps} |", "|---|---|---|"]  # fmt: skip
+    for label, teacher in WALKER_RUNS.items():
+        run = f"{teacher}-s0"
+        lines.append(f"| {label} | {_curve_cells('ball', 'catch_rate_target', run, 1)} | "
+                     f"{_curve_cells('ball', 'catch_rate_uniform', run, 1)} |")  # fmt: skip
+    return "\n".join(lines)
+
+
 #: The figures the documents show, drawn from the same data by ``--figures`` (``make results``);
 #: not checked byte for byte (matplotlib's output varies with its version and fonts).
 FIGURES: dict[str, Callable[[], list[Path]]] = {"table1": table1_figures}
@@ -140,6 +182,8 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "table1": ("table1.md", table1),
     "harder_toy": ("harder_toy.md", harder_toy),
     "toy_baselines": ("toy_baselines.md", toy_baselines),
+    "walker": ("README.md", walker),
+    "ball": ("README.md", ball),
 }
 
 
@@ -177,12 +221,23 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--write", action="store_true", help="rewrite the blocks")
     mode.add_argument("--figures", action="store_true", help="redraw the figures from the data")
     mode.add_argument("--collect", nargs="+", metavar=("NAME", "SWEEP_DIR"),
-                      help="write data/NAME.csv from the runs of these sweep folders")  # fmt: skip
+                      help="write data/NAME.csv from the runs of these sweep folders")
+    mode.add_argument("--collect-evaluations", nargs=3, metavar=("NAME", "KIND", "FOLDER"),
+                      help="write data/NAME.csv from a folder of <teacher>-s<seed>.csv "
+                      "evaluation files (runs kept as their evaluation.csv only)")  # fmt: skip
     args = parser.parse_args(argv)
     if args.collect:
         if len(args.collect) < 2:
             parser.error("--collect needs a name and at least one sweep folder")
         for path in collect(args.collect[0], [Path(d) for d in args.collect[1:]]):
+            print(f"wrote {_shown(path)}")
+        return 0
+    if args.collect_evaluations:
+        from spalp.experiments.data import evaluation_rows, write_data
+
+        name, kind, folder = args.collect_evaluations
+        runs, curves = evaluation_rows(folder, kind)
+        for path in write_data(DATA, name, runs, curves):
             print(f"wrote {_shown(path)}")
         return 0
     if args.figures:

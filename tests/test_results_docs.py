@@ -41,3 +41,24 @@ def test_the_data_draw_the_table1_curves(tmp_path, monkeypatch):
     monkeypatch.setattr(docs, "DOCS", tmp_path)
     (path,) = docs.table1_figures()
     assert path == tmp_path / "toy" / "curves.png" and path.stat().st_size > 10_000
+
+
+def test_the_walker_and_ball_data_are_their_evaluation_files(tmp_path):
+    """data/walker.csv and data/ball.csv are what --collect-evaluations makes of the committed
+    evaluation files, byte for byte."""
+    from spalp.experiments.data import evaluation_rows, write_data
+
+    for name, kind in (("walker", "stump-tracks"), ("ball", "ball-catching")):
+        runs, curves = evaluation_rows(docs.DOCS / name / "csv", kind)
+        for path in write_data(tmp_path, name, runs, curves):
+            assert path.read_bytes() == (docs.DATA / path.name).read_bytes()
+
+
+def test_evaluation_rows_refuse_other_file_names(tmp_path):
+    from spalp.experiments.data import evaluation_rows
+
+    (tmp_path / "walker.csv").write_text("step,percent_mastered\n1,0\n")
+    with pytest.raises(ValueError, match=r"teacher.*seed"):
+        evaluation_rows(tmp_path, "stump-tracks")
+    with pytest.raises(ValueError, match="no <teacher>"):
+        evaluation_rows(tmp_path / "empty", "stump-tracks")

@@ -38,6 +38,7 @@ __all__ = [
     "SPLITS",
     "DataRecord",
     "curve_rows",
+    "evaluation_rows",
     "read_curves",
     "read_data",
     "records",
@@ -219,9 +220,10 @@ def summaries(rows: Iterable[dict[str, Any]], split: str | None = None) -> list[
 Curves = dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]
 
 
-def read_curves(path: str | os.PathLike[str]) -> Curves:
+def read_curves(path: str | os.PathLike[str], metric: str | None = None) -> Curves:
     """``{(split, run): (x, value)}`` of a curves file written by :func:`write_data` (one metric,
-    ``mastered``, per toy run; ``ValueError`` naming the file when it is not one)."""
+    ``mastered``, per toy run; ``metric``: keep that metric's points only, for files with several;
+    ``ValueError`` naming the file when it is not one)."""
     path = Path(path)
     points: dict[tuple[str, str], list[tuple[float, float]]] = {}
     with path.open(newline="", encoding="utf-8") as f:
@@ -229,6 +231,8 @@ def read_curves(path: str | os.PathLike[str]) -> Curves:
         if list(reader.fieldnames or []) != list(_CURVE_COLUMNS):
             raise ValueError(f"{path} is not a curves file: its header must be {_CURVE_COLUMNS}")
         for line, raw in enumerate(reader, start=2):
+            if metric is not None and raw["metric"] != metric:
+                continue
             try:
                 point = (float(raw["x"]), float(raw["value"]))
             except (TypeError, ValueError) as exc:
@@ -266,3 +270,40 @@ def records(
         record.points = curves.get((row["split"], row["run"]), (np.zeros(0), np.zeros(0)))
         out.append(record)
     return out
+
+
+def evaluation_rows(
+    folder: str | os.PathLike[str], kind: str, root: str | os.PathLike[str] | None = None
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(run rows, curve points)`` of RL runs kept only as their ``evaluation.csv`` files.
+
+    ``folder`` holds one ``<teacher>-s<seed>.csv`` per run (a copy of the run's
+    ``evaluation.csv``, as docs/results/walker/csv/ does). Each run's row has its final value of
+    every column (``final_<column>``; for per-task return columns ``return_NN`` their mean,
+    ``final_mean_return``) and its curve points every evaluation, ``x`` the env step. ``run`` is
+    the file's path relative to ``root`` (default: ``folder``), without ``.csv``.
+    """
+    folder = Path(folder)
+    base = folder if root is None else Path(root)
+    runs, curves = [], []
+    for path in sorted(folder.glob("*.csv")):
+        teacher, sep, seed = path.stem.rpartition("-s")
+        if not sep or not seed.isdigit():
+            raise ValueError(f"{path}: expected a <teacher>-s<seed>.csv file name")
+        cols = read_csv(path, ("step",))
+        per_task = [c for c in cols if c.startswith("return_") and c[7:].isdigit()]
+        if per_task:
+            cols = {k: v for k, v in cols.items() if k not in per_task}
+            cols["mean_return"] = np.mean([read_csv(path)[c] for c in per_task], axis=0)
+        run = path.relative_to(base).with_suffix("").as_posix()
+        metrics = {f"final_{k}": float(v[-1]) for k, v in cols.items() if k != "step"}
+        runs.append({"run": run, "split": "all", "kind": kind, "env": kind, "teacher": teacher,
+                     "teacher_name": teacher.split("-rb")[0], "teacher_options": "{}",
+                     "env_options": "{}", "seed": int(seed), "budget": int(cols["step"][-1]),
+                     **metrics})  # fmt: skip
+        curves += [{"run": run, "split": "all", "x": int(x), "metric": k, "value": float(y)}
+                   for k, v in cols.items() if k != "step"
+                   for x, y in zip(cols["step"], v, strict=True)]  # fmt: skip
+    if not runs:
+        raise ValueError(f"no <teacher>-s<seed>.csv evaluation file in {folder}")
+    return runs, curves
