@@ -172,6 +172,60 @@ def ball() -> str:
     return "\n".join(lines)
 
 
+#: The SB3-vs-JAX validation (#21 item 7): the margin of the equivalence test, discounted return.
+EQUIVALENCE_MARGIN = 0.5
+STUDENTS = ("sb3-ppo", "jax-ppo")
+
+
+def point_mass_equivalence() -> str:
+    """docs/results/point_mass.md's validation table: SB3 PPO and jax-ppo, random teacher, 10
+    seeds each, 200 iterations; TOST of the final uniform discounted return within +-0.5."""
+    from spalp.experiments.stats import equivalence
+
+    rows = read_data(DATA / "point_mass_equivalence.csv")
+    values = {s: {m: np.array([r[m] for r in rows if r["env"] == s]) for m in
+                  ("final_uniform_return", "final_uniform_success", "final_target_return",
+                   "mean_uniform_return")} for s in STUDENTS}  # fmt: skip
+    lines = ["| student | n | final uniform return (mean ± SE) | mean uniform return over "
+             "training | final uniform success % | final target return |",
+             "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for s in STUDENTS:
+        v = values[s]
+        lines.append(f"| {s} | {v['final_uniform_return'].size} | "
+                     f"{_mean_se(list(v['final_uniform_return']))} | "
+                     f"{_mean_se(list(v['mean_uniform_return']))} | "
+                     f"{_mean_se(list(v['final_uniform_success']))} | "
+                     f"{_mean_se(list(v['final_target_return']))} |")  # fmt: skip
+    final = {s: values[s]["final_uniform_return"] for s in STUDENTS}
+    eq = equivalence(final["jax-ppo"], final["sb3-ppo"], margin=EQUIVALENCE_MARGIN)
+    verdict = "equivalent" if eq.p < 0.05 else "not shown equivalent"
+    lines += ["", f"jax-ppo - sb3-ppo, final uniform return: {eq.difference:+.3f}, 90 % Welch "
+              f"interval [{eq.low:.3f}, {eq.high:.3f}], TOST p = {eq.p:.3g} for a margin of "
+              f"±{EQUIVALENCE_MARGIN}: **{verdict}** at 5 %."]  # fmt: skip
+    return "\n".join(lines)
+
+
+def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
+    """``data/<name>.csv`` from ``LABEL=DIR`` pairs of point-mass run folders (``DIR/runs``);
+    each run's ``env`` column is its folder's label (the student)."""
+    from spalp.experiments.data import write_data
+    from spalp.experiments.point_mass_report import collect as collect_runs
+
+    runs, curves = [], []
+    for item in labelled:
+        label, sep, folder = item.partition("=")
+        if not sep or not label:
+            raise SystemExit(f"--collect-point-mass: expected LABEL=DIR, got {item!r}")
+        more, points = collect_runs(Path(folder))
+        for row in more:
+            row["env"], row["run"] = label, f"{label}/{row['run']}"
+        for point in points:
+            point["run"] = f"{label}/{point['run']}"
+        runs += more
+        curves += points
+    return write_data(DATA, name, runs, curves)
+
+
 #: The figures the documents show, drawn from the same data by ``--figures`` (``make results``);
 #: not checked byte for byte (matplotlib's output varies with its version and fonts).
 FIGURES: dict[str, Callable[[], list[Path]]] = {"table1": table1_figures}
@@ -222,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--figures", action="store_true", help="redraw the figures from the data")
     mode.add_argument("--collect", nargs="+", metavar=("NAME", "SWEEP_DIR"),
                       help="write data/NAME.csv from the runs of these sweep folders")
+    mode.add_argument("--collect-point-mass", nargs="+", metavar=("NAME", "LABEL=DIR"),
+                      help="write data/NAME.csv from point-mass run folders, each labelled")
     mode.add_argument("--collect-evaluations", nargs=3, metavar=("NAME", "KIND", "FOLDER"),
                       help="write data/NAME.csv from a folder of <teacher>-s<seed>.csv "
                       "evaluation files (runs kept as their evaluation.csv only)")  # fmt: skip
@@ -230,6 +286,11 @@ def main(argv: list[str] | None = None) -> int:
         if len(args.collect) < 2:
             parser.error("--collect needs a name and at least one sweep folder")
         for path in collect(args.collect[0], [Path(d) for d in args.collect[1:]]):
+            print(f"wrote {_shown(path)}")
+        return 0
+    if args.collect_point_mass:
+        name, *labelled = args.collect_point_mass
+        for path in collect_point_mass(name, labelled):
             print(f"wrote {_shown(path)}")
         return 0
     if args.collect_evaluations:

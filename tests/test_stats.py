@@ -145,3 +145,30 @@ def test_max_group_p_of_the_point_mass_look():
                                   ([2], 1, True)):  # fmt: skip
         with pytest.raises(ValueError, match="max_group_p"):
             max_group_p(sizes, hits, at_least)
+
+
+def test_equivalence_is_two_one_sided_welch_tests():
+    from scipy import stats
+
+    from spalp.experiments.stats import equivalence
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(0.2, 0.4, 10), rng.normal(0.0, 0.6, 12)
+    eq = equivalence(a, b, margin=0.5)
+    lower = stats.ttest_ind(a + 0.5, b, equal_var=False, alternative="greater").pvalue
+    upper = stats.ttest_ind(a - 0.5, b, equal_var=False, alternative="less").pvalue
+    assert eq.p == pytest.approx(max(lower, upper), rel=1e-12)
+    assert eq.difference == pytest.approx(a.mean() - b.mean())
+    # the 90 % interval lies inside the margin exactly when the test rejects at 5 %
+    assert (eq.p < 0.05) == (-0.5 < eq.low and eq.high < 0.5)
+    far = equivalence(a + 2.0, b, margin=0.5)
+    assert far.p > 0.5 and far.low > 0.5
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [({"margin": 0}, "margin"),
+                                                 ({"margin": 1, "alpha": 0.6}, "alpha")])
+def test_equivalence_refuses_bad_settings(kwargs, message):
+    from spalp.experiments.stats import equivalence
+
+    with pytest.raises(ValueError, match=message):
+        equivalence([1.0, 2.0], [1.0, 3.0], **kwargs)

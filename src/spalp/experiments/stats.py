@@ -28,8 +28,10 @@ from spalp.schema import check_int
 
 __all__ = [
     "Comparison",
+    "Equivalence",
     "compare",
     "compare_family",
+    "equivalence",
     "holm",
     "max_group_p",
     "permutation_p",
@@ -226,3 +228,44 @@ def max_group_p(sizes: Sequence[int], hits: int, at_least: int) -> float:
     fewer = below[hits] if hits < len(below) else 0
     placements = math.comb(total, hits)
     return (placements - fewer) / placements
+
+
+@dataclass(frozen=True)
+class Equivalence:
+    """Two one-sided Welch tests (TOST) of ``|mean(a) - mean(b)| < margin``.
+
+    ``difference``: mean(a) - mean(b); ``low``, ``high``: its ``1 - 2 alpha`` Welch interval (the
+    90 % interval for a test at 5 %); ``p``: the larger of the two one-sided p-values (equivalence
+    is shown at level alpha when ``p < alpha``, i.e. when the interval lies inside the margin).
+    """
+
+    difference: float
+    low: float
+    high: float
+    p: float
+    margin: float
+
+
+def equivalence(
+    a: Sequence[float], b: Sequence[float], *, margin: float, alpha: float = 0.05
+) -> Equivalence:
+    """TOST of ``a`` against ``b`` within ``+-margin`` (Welch's standard error and degrees of
+    freedom, as ``scipy.stats.ttest_ind(equal_var=False)``)."""
+    from scipy import stats
+
+    x, y = _groups(a, b, "equivalence")
+    if x.size < 2 or y.size < 2:
+        raise ValueError("equivalence needs at least 2 values per group")
+    if not margin > 0 or not 0 < alpha < 0.5:
+        raise ValueError(f"equivalence needs margin > 0 and 0 < alpha < 0.5, got {margin}, {alpha}")
+    va, vb = x.var(ddof=1) / x.size, y.var(ddof=1) / y.size
+    se = math.sqrt(va + vb)
+    d = float(x.mean() - y.mean())
+    if se == 0:
+        inside = abs(d) < margin
+        return Equivalence(d, d, d, 0.0 if inside else 1.0, margin)
+    df = (va + vb) ** 2 / (va**2 / (x.size - 1) + vb**2 / (y.size - 1))
+    p_low = float(stats.t.sf((d + margin) / se, df))  # H0: d <= -margin
+    p_high = float(stats.t.cdf((d - margin) / se, df))  # H0: d >= margin
+    half = float(stats.t.ppf(1 - alpha, df)) * se
+    return Equivalence(d, d - half, d + half, max(p_low, p_high), margin)
