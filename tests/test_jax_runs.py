@@ -177,3 +177,67 @@ def test_two_runs_cannot_share_a_directory(tmp_path: Path) -> None:
     runs = [JaxRun("random", 0, tmp_path / "r"), JaxRun("spdl", 1, tmp_path / "r")]
     with pytest.raises(ValueError, match="share a run directory"):
         train_runs(runs, steps=128, eval_every=128, config=CFG, progress=False)
+
+
+# --------------------------------------------------------------------------- the commands
+def _spalp(*args: str) -> int:
+    from spalp.cli import main
+
+    return main([str(a) for a in args])
+
+
+def test_reproduce_point_mass_writes_data_and_report_and_resumes(tmp_path: Path, capsys) -> None:
+    args = ("reproduce", "point-mass", "--teachers", "random", "spdl", "--n-seeds", "1",
+            "--first-seed", "3", "--iterations", "2", "--eval-every", "1", "--width", "2",
+            "--out", tmp_path, "--no-plots", "--quiet")  # fmt: skip
+    assert _spalp(*args) == 0
+    out = capsys.readouterr().out
+    assert "final_target_return" in out and "spdl - random (primary)" in out
+    from spalp.experiments.data import read_data
+
+    rows = read_data(tmp_path / "data" / "point_mass_jax.csv")
+    assert sorted((r["teacher"], r["seed"]) for r in rows) == [("random", 3), ("spdl", 3)]
+    assert all(r["budget"] == 4096 and r["solved"] in (0.0, 1.0) for r in rows)
+    runs = _tree(tmp_path / "runs")
+    assert _spalp(*args) == 0  # complete: nothing retrained
+    assert _tree(tmp_path / "runs") == runs
+
+
+def test_train_jax_ppo_from_the_command_line(tmp_path: Path, capsys) -> None:
+    config = tmp_path / "tiny.toml"
+    config.write_text("[ppo]\nn_steps = 64\nbatch_size = 32\nn_epochs = 1\n")
+    base = ("train", "point-mass", "--teacher", "alp-gmm", "--algo", "jax-ppo", "--steps", "128",
+            "--eval-every", "64", "--config", config, "--no-progress")  # fmt: skip
+    assert _spalp(*base, "--out", tmp_path / "run") == 0
+    assert "final evaluation (step 128)" in capsys.readouterr().out
+    settings = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert settings["ppo"]["n_steps"] == 64 and settings["ppo"]["n_minibatches"] == 2
+    assert _spalp(*base, "--out", tmp_path / "run", "--resume", "--steps", "256") == 0
+
+
+@pytest.mark.parametrize(
+    ("extra", "config", "message"),
+    [((), "[sac]\nlearning_rate = 0.1\n", "no meaning for the jax-ppo"),
+     ((), "[ppo]\nactivation = 'relu'\n", "tanh"),
+     ((), "[evaluation]\nn_tasks = 5\n", "reads only seed"),
+     (("--vec-env", "subproc"), "", "SB3 students"),
+     (("--eval-every", "100"), "", "multiple"),
+     (("--resume",), "", "cannot resume")],
+)  # fmt: skip
+def test_train_jax_ppo_refusals(tmp_path: Path, capsys, extra, config, message) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text(config)
+    args = ["train", "point-mass", "--teacher", "random", "--algo", "jax-ppo", "--steps", "2048",
+            "--eval-every", "2048", "--out", tmp_path / "run", "--no-progress"]  # fmt: skip
+    if config:
+        args += ["--config", path]
+    assert _spalp(*args, *extra) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_jax_ppo_trains_the_point_mass_only(tmp_path: Path, capsys) -> None:
+    args = ("train", "stump-tracks", "--teacher", "random", "--algo", "jax-ppo", "--steps",
+            "2048", "--eval-every", "2048", "--out", tmp_path / "run")  # fmt: skip
+    assert _spalp(*args) == 2
+    assert "point-mass profile only" in capsys.readouterr().err

@@ -377,6 +377,7 @@ def _cmd_point_mass(args: argparse.Namespace) -> int:
         report = run_point_mass(
             args.teachers, seeds, iterations=args.iterations, eval_every=args.eval_every,
             width=args.width, jobs=args.jobs, out=out, progress=not args.quiet,
+            bootstrap_truncation=args.bootstrap_truncation,
         )  # fmt: skip
     except ValueError as exc:
         print(f"spalp reproduce point-mass: error: {exc}", file=sys.stderr)

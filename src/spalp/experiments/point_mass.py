@@ -66,13 +66,16 @@ def run_point_mass(
     jobs: int,
     out: Path,
     progress: bool = True,
+    bootstrap_truncation: bool = False,
 ) -> Path:
     """Train every (teacher, seed) run, then write the data and the report; returns the report.
 
     ``iterations``: PPO iterations of 2048 env steps per run; ``eval_every``: iterations between
-    evaluations (the last iteration is always evaluated).
+    evaluations (the last iteration is always evaluated); ``bootstrap_truncation``: treat the
+    100-step time limit as SB3's PPO does (bootstrapped) instead of as a terminal state.
     """
     from spalp.experiments.point_mass_report import write_outputs
+    from spalp.rl.jax_ppo import PPOConfig
 
     iterations = check_int("iterations", iterations, ge=1)
     eval_every = check_int("eval_every", eval_every, ge=1)
@@ -84,6 +87,7 @@ def run_point_mass(
     options = {
         "steps": iterations * ITERATION_STEPS, "eval_every": eval_every * ITERATION_STEPS,
         "width": width, "resume": True, "progress": progress,
+        "config": PPOConfig(bootstrap_truncation=bool(bootstrap_truncation)),
     }  # fmt: skip
     shares = _shares(runs, width, jobs)
     if len(shares) == 1:
@@ -134,6 +138,9 @@ def add_parser(rep_sub: Any, handler: Any) -> None:
     )
     p.add_argument("--width", type=_count("width"), default=10, help="runs per vmapped batch")
     p.add_argument("--jobs", type=_count("jobs"), default=1, help="processes (default 1)")
+    p.add_argument("--bootstrap-truncation", action="store_true",
+                   help="bootstrap the value at the 100-step time limit, as SB3's PPO does "
+                   "(default: a terminal state, as the reference's PPO2)")  # fmt: skip
     p.add_argument("--out", type=flag_type(OUT, "out"), required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-plots", action="store_true", help="no figures in OUT/figures")

@@ -150,6 +150,8 @@ def _permutation_p(a: np.ndarray, b: np.ndarray) -> float:
     splits from ``default_rng(0)`` (20 + 20 seeds have 1.4e11 splits: too many to enumerate)."""
     from scipy import stats
 
+    if a.size < 2 or b.size < 2:
+        return float("nan")
     if np.ptp(np.concatenate([a, b])) == 0:
         return 1.0
     res = stats.permutation_test(
