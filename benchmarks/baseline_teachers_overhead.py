@@ -9,8 +9,9 @@ Prints (no asserts), per teacher with its default (original) hyperparameters on 
   number of regions at the end;
 - Covar-GMM: milliseconds per fit of the 9 candidate mixtures (k = 2..10) on 250 rows of
   ``[task (2), time, reward]``, median over the run, for both GMM backends;
-- SPDL: milliseconds per update (one trust-constr solve every 20 episodes from episode 100),
-  median over the run, for the runs of :data:`SPDL_RUNS`;
+- SPDL: milliseconds per update (one trust-constr solve every 20 episodes from episode 120,
+  the 6th iteration counted from 0 as the reference does), median over the run, for the runs
+  of :data:`SPDL_RUNS`;
 - the size of the state file saved at the end of the run.
 
 Usage::
