@@ -9,7 +9,9 @@ so ``scripts/results_docs.py`` regenerates them from the committed CSV. The metr
   discounted return / success rate (%); ``final_uniform_return`` / ``final_uniform_success``
   likewise on the uniform set;
 - ``mean_target_return`` / ``mean_target_success``: the mean over all evaluations;
-- ``solved``: 1.0 when ``final_target_success >= 50`` (%), else 0.0.
+- ``solved``: 1.0 when ``final_target_success >= 50`` (%), else 0.0;
+- ``teacher_<name>``: the final teacher's metrics (descriptive, not tested: SPDL's
+  ``teacher_kl_to_target`` and ``teacher_alpha``, the ALP teachers' ``teacher_n_fits``, ...).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 
 from spalp.experiments.data import read_data, write_data
 from spalp.experiments.stats import compare_family, holm
-from spalp.records import EVALUATION, find_runs, read_csv, read_json, read_run
+from spalp.records import EVALUATION, TEACHER_STATE, find_runs, read_csv, read_json, read_run
 
 __all__ = ["PRIMARY", "SOLVED", "collect", "report", "write_outputs"]
 
@@ -59,10 +61,23 @@ def _row(root: Path, path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]] 
         row[f"final_{name}"] = float(cols[column][-1])
         row[f"mean_{name}"] = float(np.mean(cols[column]))
     row["solved"] = 1.0 if row["final_target_success"] >= SOLVED else 0.0
+    row.update(_teacher_metrics(path))
     points = [{"run": run, "split": "all", "x": int(x), "metric": name, "value": float(v)}
               for name, column in COLUMNS.items()
               for x, v in zip(cols["step"], cols[column], strict=True)]  # fmt: skip
     return row, points
+
+
+def _teacher_metrics(path: Path) -> dict[str, float]:
+    """The final teacher's :meth:`~spalp.teachers.Teacher.metrics` as ``teacher_<name>``
+    (descriptive: SPDL's KL to the target and alpha, ALP-GMM's fits, ...; finite values only)."""
+    from spalp.teachers import Teacher
+
+    state = path / TEACHER_STATE
+    if not state.is_file():
+        return {}
+    metrics = Teacher.load(state).metrics()
+    return {f"teacher_{k}": float(v) for k, v in metrics.items() if np.isfinite(v)}
 
 
 def collect(out: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
