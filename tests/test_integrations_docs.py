@@ -1,17 +1,15 @@
-"""Every Python block of docs/integrations.md runs as written and prints what the page shows.
+"""docs/integrations.md: an example per adapter, and its CARL recipe against a stand-in.
 
-A block's first line ``# requires: a, b`` names the modules it needs: the block is skipped when one
-is missing, except CARL, which cannot be installed beside spalp's test environment (it pins
-gymnasium < 1.0): its recipe runs against :func:`_fake_carl`, a stand-in for the few parts of
-``carl.envs.CARLPendulum`` the recipe uses. A ``text`` block right after a Python block is what
-the Python block must print.
+tests/test_doc_blocks.py runs the page's Python blocks as one script and checks that each prints
+its ``text`` block, except the CARL recipe: CARL cannot be installed beside spalp's test
+environment (it pins gymnasium < 1.0), so the page marks that block ``<!-- skip: ... -->`` and it
+runs here instead, in this process, against :func:`_fake_carl` (a stand-in for the few parts of
+``carl.envs.CARLPendulum`` the recipe uses) unless CARL itself is installed.
 """
 
 from __future__ import annotations
 
 import importlib.util
-import re
-import signal
 import sys
 import types
 from pathlib import Path
@@ -19,56 +17,36 @@ from typing import Any, ClassVar
 
 import pytest
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "integrations.md"
-_BLOCK = re.compile(r"```python\n(.*?)```(?:\s*```text\n(.*?)```)?", flags=re.S)
-_REQUIRES = re.compile(r"#\s*requires:\s*(.+)")
+from test_doc_blocks import ROOT, DocBlock, parse_blocks
+
+DOC = ROOT / "docs" / "integrations.md"
+BLOCKS = parse_blocks(DOC.read_text(encoding="utf-8"), "docs/integrations.md")
 
 
-def _blocks() -> list[tuple[str, str | None, tuple[str, ...]]]:
-    """(code, expected output or None, required modules) of each Python block, in page order."""
-    found = []
-    for code, output in _BLOCK.findall(DOC.read_text(encoding="utf-8")):
-        match = _REQUIRES.match(code.splitlines()[0])
-        needs = tuple(m.strip() for m in match.group(1).split(",")) if match else ()
-        found.append((code, output or None, needs))
-    return found
-
-
-BLOCKS = _blocks()
+def _carl_blocks() -> list[DocBlock]:
+    return [b for b in BLOCKS if "carl" in b.needs]
 
 
 def test_the_page_has_an_example_per_adapter() -> None:
-    needs = [set(n) for _, _, n in BLOCKS]
     assert len(BLOCKS) == 6
-    assert {"syllabus"} in needs and {"carl"} in needs
-    for code, _, _ in BLOCKS:
-        compile(code, str(DOC), "exec")  # every block parses, even those skipped below
+    assert [b.needs for b in BLOCKS].count(("syllabus",)) == 1
+    assert all(b.output is not None for b in BLOCKS)  # each shows what it prints
+    assert [b.skip is not None for b in BLOCKS] == ["carl" in b.needs for b in BLOCKS]
+    assert len(_carl_blocks()) == 1  # the one block the page's script leaves out
 
 
-@pytest.mark.parametrize(
-    ("code", "output", "needs"), BLOCKS, ids=[f"block{i}" for i in range(len(BLOCKS))]
-)
-def test_block_runs_and_prints_what_the_page_shows(
-    code: str,
-    output: str | None,
-    needs: tuple[str, ...],
+@pytest.mark.parametrize("block", _carl_blocks(), ids=lambda b: f"line{b.line}")
+def test_the_carl_recipe_runs_and_prints_what_the_page_shows(
+    block: DocBlock,
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture,
 ) -> None:
-    for module in needs:
-        if module == "carl" and importlib.util.find_spec("carl") is None:
-            _fake_carl(monkeypatch)
-        elif importlib.util.find_spec(module) is None:
-            pytest.skip(f"needs {module}")
+    if importlib.util.find_spec("carl") is None:
+        _fake_carl(monkeypatch)
     monkeypatch.chdir(tmp_path)
-    handler = signal.getsignal(signal.SIGINT)  # Syllabus's sync wrapper replaces it
-    try:
-        exec(compile(code, str(DOC), "exec"), {"__name__": "__docs__"})
-    finally:
-        signal.signal(signal.SIGINT, handler)
-    if output is not None:
-        assert capsys.readouterr().out == output
+    exec(compile(block.code, f"{DOC}:{block.line}", "exec"), {"__name__": "__docs__"})
+    assert capsys.readouterr().out == block.output
 
 
 def _fake_carl(monkeypatch: pytest.MonkeyPatch) -> None:
