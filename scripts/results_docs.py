@@ -148,28 +148,28 @@ def _steps(name: str, run: str, metric: str) -> str:
 WALKER_RUNS = {"random": "random", "alp-gmm": "alp-gmm", "spalp (r_b = -0.1)": "spalp"}
 
 
+def _sac_table(name: str, columns: tuple[tuple[str, str], ...], digits: int) -> str:
+    """A single-seed SAC table: per teacher, each column's value at every evaluation."""
+    steps = _steps(name, "random-s0", columns[0][0])
+    header = " | ".join(f"{words} at {steps}" for _, words in columns)
+    lines = [f"| teacher | {header} |", "|---|" + "---|" * len(columns)]
+    for label, teacher in WALKER_RUNS.items():
+        cells = [_curve_cells(name, metric, f"{teacher}-s0", digits) for metric, _ in columns]
+        lines.append(f"| {label} | {' | '.join(cells)} |")
+    return "\n".join(lines)
+
+
 def walker() -> str:
     """Stump Tracks, SAC, one seed per teacher: % mastered and mean test return per evaluation."""
-    steps = _steps("walker", "random-s0", "percent_mastered")
-    lines = [f"| teacher | % of the 50 test tracks mastered (return > 230) at {steps} steps | "
-             f"mean test return at {steps} |", "|---|---|---|"]  # fmt: skip
-    for label, teacher in WALKER_RUNS.items():
-        run = f"{teacher}-s0"
-        lines.append(f"| {label} | {_curve_cells('walker', 'percent_mastered', run, 0)} | "
-                     f"{_curve_cells('walker', 'mean_return', run, 0)} |")  # fmt: skip
-    return "\n".join(lines)
+    return _sac_table("walker", (
+        ("percent_mastered", "% of the 50 test tracks mastered (return > 230)"),
+        ("mean_return", "mean test return")), 0)  # fmt: skip
 
 
 def ball() -> str:
     """Ball catching, SAC, one seed per teacher: catch rates on both test sets per evaluation."""
-    steps = _steps("ball", "random-s0", "catch_rate_target")
-    lines = [f"| teacher | target catch rate (%) at {steps} steps | uniform catch rate (%) at "
-             f"{steps} |", "|---|---|---|"]  # fmt: skip
-    for label, teacher in WALKER_RUNS.items():
-        run = f"{teacher}-s0"
-        lines.append(f"| {label} | {_curve_cells('ball', 'catch_rate_target', run, 1)} | "
-                     f"{_curve_cells('ball', 'catch_rate_uniform', run, 1)} |")  # fmt: skip
-    return "\n".join(lines)
+    return _sac_table("ball", (("catch_rate_target", "target catch rate (%)"),
+                               ("catch_rate_uniform", "uniform catch rate (%)")), 1)  # fmt: skip
 
 
 #: The SB3-vs-JAX validation (#21 item 7): the margin of the equivalence test, discounted return.
@@ -203,6 +203,13 @@ def point_mass_equivalence() -> str:
               f"interval [{eq.low:.3f}, {eq.high:.3f}], TOST p = {eq.p:.3g} for a margin of "
               f"±{EQUIVALENCE_MARGIN}: **{verdict}** at 5 %."]  # fmt: skip
     return "\n".join(lines)
+
+
+def point_mass_jax() -> str:
+    """docs/results/point_mass.md's comparison: the tables of its plan, from the per-run data."""
+    from spalp.experiments.point_mass_report import report
+
+    return report(read_data(DATA / "point_mass_jax.csv"))
 
 
 def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
