@@ -245,6 +245,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "toy_baselines": ("toy_baselines.md", toy_baselines),
     "walker": ("README.md", walker),
     "ball": ("README.md", ball),
+    "point_mass_jax": ("point_mass.md", point_mass_jax),
 }
 
 

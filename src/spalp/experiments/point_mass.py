@@ -93,9 +93,12 @@ def run_point_mass(
     if len(shares) == 1:
         _job(shares[0], options)
     else:
+        from concurrent.futures import ProcessPoolExecutor
+
         context = multiprocessing.get_context("spawn")
-        with context.Pool(len(shares)) as pool:
-            pool.starmap(_job, [(share, options) for share in shares])
+        with ProcessPoolExecutor(len(shares), mp_context=context) as pool:
+            for done in [pool.submit(_job, share, options) for share in shares]:
+                done.result()  # re-raises a worker's error here
     return write_outputs(out)
 
 

@@ -96,8 +96,8 @@ def collect(out: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
 
 def _groups(rows: list[dict[str, Any]], metric: str) -> dict[str, np.ndarray]:
     out: dict[str, list[float]] = {}
-    for row in sorted(rows, key=lambda r: (r["teacher"], int(r["seed"]))):
-        out.setdefault(str(row["teacher"]), []).append(float(row[metric]))
+    for row in sorted(rows, key=lambda r: (r["teacher_name"], int(r["seed"]))):
+        out.setdefault(str(row["teacher_name"]), []).append(float(row[metric]))
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -184,17 +184,37 @@ def _pairs(teachers: list[str]) -> list[tuple[str, str]]:
     return pairs
 
 
+#: The final teachers' metrics the report describes (median [min, max] over seeds), if present.
+DESCRIBED = ("teacher_n_fits", "teacher_kl_to_target", "teacher_alpha", "teacher_n_updates",
+             "teacher_n_rejected", "teacher_mean_gate_position", "teacher_mean_gate_width",
+             "teacher_mean_friction")  # fmt: skip
+
+
+def _described(rows: list[dict[str, Any]]) -> list[str]:
+    lines = ["The final teachers (descriptive, not tested): median [min, max] over seeds.", "",
+             "| teacher | metric | median [min, max] |", "|---|---|---:|"]  # fmt: skip
+    for teacher in sorted({str(r["teacher_name"]) for r in rows}):
+        own = [r for r in rows if r["teacher_name"] == teacher]
+        for key in DESCRIBED:
+            v = np.array([r[key] for r in own if key in r])
+            if v.size:
+                lines.append(f"| {teacher} | {key[8:]} | {np.median(v):.3g} "
+                             f"[{v.min():.3g}, {v.max():.3g}] |")  # fmt: skip
+    return lines
+
+
 def report(rows: list[dict[str, Any]]) -> str:
-    """The plan's tables (Markdown) from the run rows alone."""
-    teachers = sorted({str(r["teacher"]) for r in rows})
+    """The plan's tables (Markdown) from the run rows alone, teachers by their registered names
+    (the plan's pairs; options are the profile's, one set per teacher)."""
+    teachers = sorted({str(r["teacher_name"]) for r in rows})
     pairs = _pairs(teachers)
     lines = ["Per teacher (means over seeds):", "", *_teacher_table(rows)]
     for metric in METRICS:
         groups = _groups(rows, metric)
         lines += ["", f"**{metric}**, every pair (Holm over the {len(pairs)} pairs):", ""]
-        lines += (
-            _fisher_family(groups, pairs) if metric == "solved" else _welch_family(groups, pairs)
-        )
+        family = _fisher_family if metric == "solved" else _welch_family
+        lines += family(groups, pairs)
+    lines += ["", *_described(rows)]
     return "\n".join(lines) + "\n"
 
 

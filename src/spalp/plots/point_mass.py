@@ -43,10 +43,10 @@ def plot_point_mass(out: PathLike, png: PathLike | None = None) -> Path:
             values = np.stack([r[column][:n] for r in runs])
             mean = values.mean(axis=0)
             se = values.std(axis=0, ddof=1) / np.sqrt(len(runs)) if len(runs) > 1 else 0 * mean
-            ax.plot(steps, mean, color=colour, label=f"{teacher} ({len(runs)})")
-            ax.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.2)
+            ax.plot(steps / 1000, mean, color=colour, label=f"{teacher} ({len(runs)})")
+            ax.fill_between(steps / 1000, mean - se, mean + se, color=colour, alpha=0.2)
             ax.set_title(title)
-            ax.set_xlabel("env steps")
+            ax.set_xlabel("env steps (thousands)")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     return save(fig, Path(out) / "figures" / "curves.png" if png is None else png)
