@@ -174,7 +174,9 @@ def ball() -> str:
 
 #: The SB3-vs-JAX validation (#21 item 7): the margin of the equivalence test, discounted return.
 EQUIVALENCE_MARGIN = 0.5
-STUDENTS = ("sb3-ppo", "jax-ppo")
+#: The validation's runs: SB3 PPO, and jax-ppo with the time limit bootstrapped as SB3 does and
+#: as a terminal state (the reference's PPO2, jax-ppo's default).
+STUDENTS = ("sb3-ppo", "jax-ppo-bootstrap", "jax-ppo")
 
 
 def point_mass_equivalence() -> str:
@@ -197,11 +199,13 @@ def point_mass_equivalence() -> str:
                      f"{_mean_se(list(v['final_uniform_success']))} | "
                      f"{_mean_se(list(v['final_target_return']))} |")  # fmt: skip
     final = {s: values[s]["final_uniform_return"] for s in STUDENTS}
-    eq = equivalence(final["jax-ppo"], final["sb3-ppo"], margin=EQUIVALENCE_MARGIN)
-    verdict = "equivalent" if eq.p < 0.05 else "not shown equivalent"
-    lines += ["", f"jax-ppo - sb3-ppo, final uniform return: {eq.difference:+.3f}, 90 % Welch "
-              f"interval [{eq.low:.3f}, {eq.high:.3f}], TOST p = {eq.p:.3g} for a margin of "
-              f"±{EQUIVALENCE_MARGIN}: **{verdict}** at 5 %."]  # fmt: skip
+    lines.append("")
+    for student in STUDENTS[1:]:
+        eq = equivalence(final[student], final["sb3-ppo"], margin=EQUIVALENCE_MARGIN)
+        verdict = "equivalent" if eq.p < 0.05 else "not shown equivalent"
+        lines.append(f"- {student} - sb3-ppo, final uniform return: {eq.difference:+.3f}, 90 % "
+                     f"Welch interval [{eq.low:.3f}, {eq.high:.3f}], TOST p = {eq.p:.3g} for a "
+                     f"margin of ±{EQUIVALENCE_MARGIN}: **{verdict}** at 5 %.")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -210,6 +214,32 @@ def point_mass_jax() -> str:
     from spalp.experiments.point_mass_report import report
 
     return report(read_data(DATA / "point_mass_jax.csv"))
+
+
+def point_mass_equivalence_figure() -> list[Path]:
+    """docs/results/point_mass/validation.png: the uniform and target returns of the three
+    validation students over env steps, mean ± SE over their 10 seeds."""
+    from spalp.experiments.data import read_curves
+    from spalp.plots._mpl import colours, pyplot, save
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    panels = (("uniform_return", "uniform: mean discounted return"),
+              ("target_return", "target: mean discounted return"))  # fmt: skip
+    for ax, (metric, title) in zip(axes, panels, strict=True):
+        curves = read_curves(DATA / "point_mass_equivalence_curves.csv", metric)
+        for colour, student in zip(colours(len(STUDENTS)), STUDENTS, strict=True):
+            runs = [v for (_, run), v in curves.items() if run.split("/")[0] == student]
+            x, y = runs[0][0], np.stack([v for _, v in runs])
+            se = y.std(axis=0, ddof=1) / np.sqrt(len(runs))
+            ax.plot(x / 1000, y.mean(axis=0), color=colour, label=f"{student} ({len(runs)})")
+            ax.fill_between(x / 1000, y.mean(axis=0) - se, y.mean(axis=0) + se, color=colour,
+                            alpha=0.2)  # fmt: skip
+        ax.set_title(title)
+        ax.set_xlabel("env steps (thousands)")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    return [save(fig, DOCS / "point_mass" / "validation.png")]
 
 
 def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
@@ -235,7 +265,10 @@ def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
 
 #: The figures the documents show, drawn from the same data by ``--figures`` (``make results``);
 #: not checked byte for byte (matplotlib's output varies with its version and fonts).
-FIGURES: dict[str, Callable[[], list[Path]]] = {"table1": table1_figures}
+FIGURES: dict[str, Callable[[], list[Path]]] = {
+    "table1": table1_figures,
+    "point_mass_equivalence": point_mass_equivalence_figure,
+}
 
 
 #: block name -> (document, function making the block's text from the data).
@@ -246,6 +279,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "walker": ("README.md", walker),
     "ball": ("README.md", ball),
     "point_mass_jax": ("point_mass.md", point_mass_jax),
+    "point_mass_equivalence": ("point_mass.md", point_mass_equivalence),
 }
 
 

@@ -47,8 +47,9 @@ def _row(root: Path, path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]] 
     record = read_run(path)
     if record.summary is None or record.kind != "point-mass":
         return None
-    settings = read_json(path / "run.json")
-    cols = read_csv(path / EVALUATION, ("step", *COLUMNS.values()))
+    files = path if (path / EVALUATION).is_file() else path / "train"  # a sweep run's training
+    settings = read_json(files / "run.json")
+    cols = read_csv(files / EVALUATION, ("step", *COLUMNS.values()))
     run = path.relative_to(root).as_posix()
     row: dict[str, Any] = {
         "run": run, "split": "all", "kind": "point-mass", "env": "point-mass",
@@ -74,7 +75,7 @@ def _teacher_metrics(path: Path) -> dict[str, float]:
     from spalp.teachers import Teacher
 
     state = path / TEACHER_STATE
-    if not state.is_file():
+    if not state.is_file():  # SB3 runs keep the teacher in their checkpoints only
         return {}
     metrics = Teacher.load(state).metrics()
     return {f"teacher_{k}": float(v) for k, v in metrics.items() if np.isfinite(v)}
@@ -209,7 +210,7 @@ def report(rows: list[dict[str, Any]]) -> str:
     teachers = sorted({str(r["teacher_name"]) for r in rows})
     pairs = _pairs(teachers)
     lines = ["Per teacher (means over seeds):", "", *_teacher_table(rows)]
-    for metric in METRICS:
+    for metric in METRICS if len(teachers) > 1 else ():
         groups = _groups(rows, metric)
         lines += ["", f"**{metric}**, every pair (Holm over the {len(pairs)} pairs):", ""]
         family = _fisher_family if metric == "solved" else _welch_family
