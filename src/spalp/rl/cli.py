@@ -52,8 +52,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``train ENV --teacher T --steps N --eval-every E ...`` to argparse ``subparsers``."""
     p = subparsers.add_parser(
         "train",
-        help="train SAC or PPO with a curriculum teacher",
-        description="Train a Stable-Baselines3 student (SAC, or PPO with --algo ppo) on ENV with "
+        help="train SAC or PPO (SB3, or PPO in JAX) with a curriculum teacher",
+        description="Train a Stable-Baselines3 student (SAC, or PPO with --algo ppo), or PPO in "
+        "JAX on the point mass (--algo jax-ppo, the jax extra), on ENV with "
         "a curriculum teacher; evaluates on the fixed test set every --eval-every steps and "
         "checkpoints after each evaluation.",
     )
