@@ -107,10 +107,31 @@ def _run(seed: int, config: jp.PPOConfig = SMALL, steps: int = 1024):
     return spy, params, history
 
 
+def test_a_short_queue_doubles_and_equals_a_long_one():
+    """A rollout that needs more tasks than ``task_queue`` reruns with the queue doubled: the
+    first iteration (same key, same stream prefix) equals one drawn with a long queue."""
+    import dataclasses
+
+    short = dataclasses.replace(SMALL, task_queue=1)
+    long = dataclasses.replace(SMALL, task_queue=SMALL.batch_size)
+    spy_s, params_s, history_s = _run(3, short, steps=SMALL.batch_size)
+    spy_l, params_l, history_l = _run(3, long, steps=SMALL.batch_size)
+    assert history_s == history_l and history_s[0]["n_episodes"] > 1
+    for a, b in zip(jax.tree_util.tree_leaves(params_s), jax.tree_util.tree_leaves(params_l),
+                    strict=True):  # fmt: skip
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    (tasks_s, returns_s, _), (tasks_l, returns_l, _) = spy_s.fed[0], spy_l.fed[0]
+    np.testing.assert_array_equal(tasks_s, tasks_l)
+    np.testing.assert_array_equal(returns_s, returns_l)
+    sizes = [len(d) for d in spy_s.drawn[1:]]  # 1, then as many again each time: 1, 1, 2, 4...
+    assert sizes[0] == 1 and all(b == sum(sizes[: i + 1]) for i, b in enumerate(sizes[1:]))
+    assert sum(sizes) >= len(tasks_s) - SMALL.n_envs and len(sizes) > 1
+
+
 def test_random_teacher_run_feeds_exactly_the_finished_episodes():
     spy, params, history = _run(0, steps=3 * SMALL.batch_size)
     assert len(history) == 3
-    assert [d.shape for d in spy.drawn] == [(2, 3)] + [(SMALL.queue_size, 3)] * 3
+    assert [d.shape for d in spy.drawn] == [(2, 3)] + [(SMALL.task_queue, 3)] * 3
     fed = np.concatenate([tasks for tasks, _, _ in spy.fed])
     n_fed = len(fed)
     assert spy.teacher.n_episodes_ == n_fed == sum(h["n_episodes"] for h in history)

@@ -79,6 +79,21 @@ def test_a_run_does_not_depend_on_its_batch_mates(straight: Path, tmp_path: Path
     assert _digest(tmp_path / "b" / "spdl-s0") == _digest(straight / "spdl-s0")
 
 
+def test_a_growing_queue_keeps_runs_independent_of_their_batch_mates(tmp_path: Path) -> None:
+    """With one task queued per rollout every run's queue grows, each by its own needs: a run's
+    files are the same alone and beside others whose queues grow otherwise."""
+    import dataclasses
+
+    cfg = dataclasses.replace(CFG, n_steps=256, n_minibatches=4, task_queue=1)
+    kw = {"steps": 512, "eval_every": 256, "config": cfg, "progress": False, "width": 3}
+    train_runs([JaxRun("random", 0, tmp_path / "a" / "r")], **kw)
+    train_runs([JaxRun("alp-gmm", 1, tmp_path / "b" / "x"), JaxRun("random", 0, tmp_path / "b" / "r"),
+                JaxRun("spdl", 2, tmp_path / "b" / "y")], **kw)  # fmt: skip
+    assert _digest(tmp_path / "a" / "r") == _digest(tmp_path / "b" / "r")
+    rows = np.loadtxt(tmp_path / "a" / "r" / "training.csv", delimiter=",", skiprows=1)
+    assert rows[:, 1].max() > 1  # a rollout ended more than one episode: its queue grew
+
+
 def test_resume_equals_the_uninterrupted_runs(straight: Path, tmp_path: Path) -> None:
     runs = [("random", 0), ("spdl", 0), ("alp-gmm", 1)]
     _train(tmp_path, runs, 256)

@@ -52,6 +52,13 @@ def _pad(arrays: list[np.ndarray], width: int) -> np.ndarray:
     return np.stack(arrays + [arrays[-1]] * (width - len(arrays)))
 
 
+def _even(queues: list[np.ndarray]) -> list[np.ndarray]:
+    """The queues extended to the longest one's length by repeating their last task (a run
+    never starts those: its rollout is rerun when it would)."""
+    size = max(len(q) for q in queues)
+    return [np.concatenate([q, np.repeat(q[-1:], size - len(q), axis=0)]) for q in queues]
+
+
 @partial(jax.jit, static_argnames=("config",))
 def _rollout(params, runner, queue, base, key, config):
     split = jax.vmap(lambda k: jax.random.split(k, 3))(key)
@@ -111,14 +118,21 @@ def _postfix(runs: list[RunState]) -> str:
 def _iteration(state: Any, runs: list[RunState], s: Any, it: int) -> Any:
     """One PPO iteration of every run: queues, rollout, teachers fed, update."""
     width, cfg = s.width, s.cfg
-    queues = [r.teacher.sample_batch(cfg.queue_size) for r in runs]
-    bases = np.array([r.started for r in runs], np.int32)
-    key, k_update, out = _rollout(
-        state["params"], state["runner"], jnp.asarray(_pad(queues, width), jnp.float32),
-        jnp.asarray(_pad(list(bases), width)), state["key"], cfg,
-    )  # fmt: skip
+    queues = [r.teacher.sample_batch(cfg.task_queue) for r in runs]
+    bases = jnp.asarray(_pad([np.int32(r.started) for r in runs], width))
+    while True:  # a run whose rollout needs more tasks doubles its queue; the batch reruns
+        key, k_update, out = _rollout(
+            state["params"], state["runner"], jnp.asarray(_pad(_even(queues), width), jnp.float32),
+            bases, state["key"], cfg,
+        )  # fmt: skip
+        used = np.asarray(out[-1])
+        short = [i for i, q in enumerate(queues) if used[i] > len(q)]
+        if not short:
+            break
+        for i in short:
+            queues[i] = jax_ppo.grow_queue(queues[i], runs[i].teacher)
     runner, batch, last_value, episodes, used = out
-    episodes, used = jax.device_get(episodes), np.asarray(used)
+    episodes = jax.device_get(episodes)
     step = (it + 1) * cfg.batch_size
     finished = []
     for i, run in enumerate(runs):
@@ -169,7 +183,7 @@ def _values(params, runs, finished, cfg, width) -> np.ndarray | None:
     takes them (``None`` when no run does)."""
     if not any(_wants_value(r) for r in runs):
         return None
-    size = cfg.queue_size
+    size = cfg.batch_size  # at most one finished episode per transition
     tasks = [np.zeros((size, 3), np.float32) for _ in runs]
     for i, done in enumerate(finished):
         tasks[i][: len(done["tasks"])] = done["tasks"]

@@ -10,12 +10,16 @@ loss ``vf_coef * mean((V - R)^2)``: SB3's ``F.mse_loss``, without a factor 0.5.
 
 Tasks and the teacher (numpy, on the host) meet the jitted loop between rollouts:
 
-* Before a rollout, the host draws ``k = n_envs * n_steps`` tasks with
-  ``teacher.sample_batch(k)``: each env step can end at most one episode per env (a crash can
-  end one after a single step), so ``k`` bounds the episodes that can start in the rollout.
-  Envs that end an episode take the next queued task (in env order within a step). The draws
+* Before a rollout, the host draws ``task_queue`` tasks (64 by default) with
+  ``teacher.sample_batch``. Envs that end an episode take the next queued task (in env order
+  within a step). A rollout that would start more episodes than the queue holds is not kept: the
+  host draws as many tasks again (the queue doubles) and reruns it from the same state and key,
+  so a rollout always equals the one a large enough queue drawn at once would give. The draws
   left over are discarded, their random draws consumed: the teacher's stream is not the one of
-  single ``sample`` calls (SB3's path draws one task ahead per worker).
+  single ``sample`` calls (SB3's path draws one task ahead per worker). Point-mass rollouts of
+  2048 steps end 20 to 50 episodes, so the queue rarely grows; drawing the ``n_envs * n_steps``
+  tasks a rollout could start at most (what this path did at first) took most of the host's
+  time.
 * The first tasks (one per env) are drawn with ``sample_batch(n_envs)`` before the first
   rollout; episodes run on across rollouts.
 * After the rollout, ``teacher.update_batch`` gets every episode that ended in it, in
@@ -57,6 +61,7 @@ __all__ = [
     "Runner",
     "gae",
     "init_params",
+    "grow_queue",
     "make_optimizer",
     "policy",
     "ppo_loss",
@@ -76,7 +81,8 @@ LOG_2PI = math.log(2.0 * math.pi)
 class PPOConfig:
     """PPO's settings (static under jit; a new value recompiles). ``n_steps`` is per env, a
     minibatch holds ``n_steps * n_envs / n_minibatches`` transitions (64 by default, SB3's
-    ``batch_size``). ``max_grad_norm=None``: no clipping."""
+    ``batch_size``). ``max_grad_norm=None``: no clipping. ``task_queue``: tasks drawn before
+    each rollout (doubled while a rollout needs more; see the module docstring)."""
 
     n_steps: int = 2048
     n_envs: int = 1
@@ -94,9 +100,10 @@ class PPOConfig:
     normalize_advantage: bool = True
     bootstrap_truncation: bool = False
     teacher_gamma: float = 0.95
+    task_queue: int = 64
 
     def __post_init__(self) -> None:
-        for name in ("n_steps", "n_envs", "n_epochs", "n_minibatches"):
+        for name in ("n_steps", "n_envs", "n_epochs", "n_minibatches", "task_queue"):
             object.__setattr__(self, name, check_int(f"PPOConfig.{name}", getattr(self, name)))
         values = dataclasses.asdict(self)
         for name in ("gamma", "gae_lambda", "clip_range", "vf_coef", "ent_coef",
@@ -124,11 +131,6 @@ class PPOConfig:
     def batch_size(self) -> int:
         """Transitions per rollout, ``n_steps * n_envs``."""
         return self.n_steps * self.n_envs
-
-    @property
-    def queue_size(self) -> int:
-        """Tasks drawn before each rollout, ``n_envs * n_steps`` (see the module docstring)."""
-        return self.n_envs * self.n_steps
 
 
 # --------------------------------------------------------------------------- networks
@@ -264,7 +266,7 @@ def rollout(
     env_params: pmj.EnvParams,
 ) -> tuple[Runner, Batch, jax.Array, dict[str, jax.Array], jax.Array]:
     """``config.n_steps`` steps of the ``n_envs`` envs (``lax.scan``), auto-resetting on
-    ``queue`` (``(queue_size, task_dim)``; the episode started on ``queue[j]`` gets ticket
+    ``queue`` (``(q, task_dim)``; the episode started on ``queue[j]`` gets ticket
     ``base + j``).
 
     Returns ``(runner, batch, last_value, episodes, used)``: ``episodes`` holds
@@ -378,6 +380,11 @@ def update(
 
 
 # --------------------------------------------------------------------------- host loop
+def grow_queue(queue: np.ndarray, teacher: Any) -> np.ndarray:
+    """``queue`` followed by as many new draws of ``teacher`` (the queue doubles)."""
+    return np.concatenate([queue, teacher.sample_batch(len(queue))])
+
+
 def _feed_teacher(teacher: Any, episodes: dict[str, Any], in_flight: dict[int, np.ndarray]) -> dict:
     """Hand the rollout's finished episodes to ``teacher.update_batch`` in completion order."""
     done = np.asarray(episodes["done"]).reshape(-1)
@@ -429,12 +436,17 @@ def train(
     history = []
     for _ in range(math.ceil(total_steps / config.batch_size)):
         key, k_rollout, k_update = jax.random.split(key, 3)
-        queue = teacher.sample_batch(config.queue_size)
-        runner, batch, last_value, episodes, used = rollout(
-            params, runner, jnp.asarray(queue, jnp.float32), jnp.int32(started), k_rollout,
-            config, env_params,
-        )  # fmt: skip
-        used = int(used)
+        queue = teacher.sample_batch(config.task_queue)
+        while True:  # rerun with a doubled queue while the rollout needs more tasks
+            runner_out, batch, last_value, episodes, used = rollout(
+                params, runner, jnp.asarray(queue, jnp.float32), jnp.int32(started), k_rollout,
+                config, env_params,
+            )  # fmt: skip
+            used = int(used)
+            if used <= len(queue):
+                break
+            queue = grow_queue(queue, teacher)
+        runner = runner_out
         in_flight.update(zip(range(started, started + used), queue[:used], strict=True))
         started += used
         record = _feed_teacher(teacher, episodes, in_flight)
