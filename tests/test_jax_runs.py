@@ -87,9 +87,10 @@ def test_a_growing_queue_keeps_runs_independent_of_their_batch_mates(tmp_path: P
     cfg = dataclasses.replace(CFG, n_steps=256, n_minibatches=4, task_queue=1)
     kw = {"steps": 512, "eval_every": 256, "config": cfg, "progress": False, "width": 3}
     train_runs([JaxRun("random", 0, tmp_path / "a" / "r")], **kw)
-    train_runs([JaxRun("alp-gmm", 1, tmp_path / "b" / "x"), JaxRun("random", 0, tmp_path / "b" / "r"),
-                JaxRun("spdl", 2, tmp_path / "b" / "y")], **kw)  # fmt: skip
-    assert _digest(tmp_path / "a" / "r") == _digest(tmp_path / "b" / "r")
+    b = tmp_path / "b"
+    train_runs([JaxRun("alp-gmm", 1, b / "x"), JaxRun("random", 0, b / "r"),
+                JaxRun("spdl", 2, b / "y")], **kw)  # fmt: skip
+    assert _digest(tmp_path / "a" / "r") == _digest(b / "r")
     rows = np.loadtxt(tmp_path / "a" / "r" / "training.csv", delimiter=",", skiprows=1)
     assert rows[:, 1].max() > 1  # a rollout ended more than one episode: its queue grew
 

@@ -163,15 +163,8 @@ def _mean(values: np.ndarray) -> float:
 
 def _finished(run: RunState, episodes: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
     """Run ``i``'s episodes that ended in the rollout, in completion order (by step, then env)."""
-    done = np.asarray(episodes["done"][i]).reshape(-1)
-    tickets = np.asarray(episodes["ticket"][i]).reshape(-1)[done]
-    tasks = np.array([run.in_flight.pop(int(t)) for t in tickets], np.float64)
-    tasks = tasks.reshape(len(tickets), ENV_PARAMS.task_dim)
-    return {
-        "tasks": tasks,
-        "returns": np.asarray(episodes["ret"][i], np.float64).reshape(-1)[done],
-        "success": np.asarray(episodes["success"][i]).reshape(-1)[done],
-    }
+    mine = {name: np.asarray(episodes[name][i]) for name in ("done", "ticket", "ret", "success")}
+    return jax_ppo.finished_episodes(mine, run.in_flight, ENV_PARAMS.task_dim)
 
 
 def _wants_value(run: RunState) -> bool:

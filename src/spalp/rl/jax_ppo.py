@@ -59,9 +59,10 @@ __all__ = [
     "Batch",
     "PPOConfig",
     "Runner",
+    "finished_episodes",
     "gae",
-    "init_params",
     "grow_queue",
+    "init_params",
     "make_optimizer",
     "policy",
     "ppo_loss",
@@ -385,19 +386,31 @@ def grow_queue(queue: np.ndarray, teacher: Any) -> np.ndarray:
     return np.concatenate([queue, teacher.sample_batch(len(queue))])
 
 
-def _feed_teacher(teacher: Any, episodes: dict[str, Any], in_flight: dict[int, np.ndarray]) -> dict:
-    """Hand the rollout's finished episodes to ``teacher.update_batch`` in completion order."""
+def finished_episodes(
+    episodes: dict[str, Any], in_flight: dict[int, np.ndarray], task_dim: int
+) -> dict[str, np.ndarray]:
+    """The episodes of a rollout's ``episodes`` arrays that ended, in completion order (by step,
+    then env): ``tasks`` (float64 ``(n, task_dim)``, popped from ``in_flight`` by ticket),
+    ``returns`` (float64 ``(n,)``, discounted) and ``success`` (bool ``(n,)``)."""
     done = np.asarray(episodes["done"]).reshape(-1)
     tickets = np.asarray(episodes["ticket"]).reshape(-1)[done]
-    returns = np.asarray(episodes["ret"], dtype=np.float64).reshape(-1)[done]
-    success = np.asarray(episodes["success"]).reshape(-1)[done]
     tasks = np.array([in_flight.pop(int(t)) for t in tickets], np.float64)
-    tasks = tasks.reshape(len(tickets), teacher.task_space.dim)
-    teacher.update_batch(tasks, returns, [{"success": bool(s)} for s in success])
     return {
-        "n_episodes": len(tickets),
-        "mean_return": float(returns.mean()) if len(tickets) else float("nan"),
-        "success_rate": float(success.mean()) if len(tickets) else float("nan"),
+        "tasks": tasks.reshape(len(tickets), task_dim),
+        "returns": np.asarray(episodes["ret"], np.float64).reshape(-1)[done],
+        "success": np.asarray(episodes["success"]).reshape(-1)[done],
+    }
+
+
+def _feed_teacher(teacher: Any, episodes: dict[str, Any], in_flight: dict[int, np.ndarray]) -> dict:
+    """Hand the rollout's finished episodes to ``teacher.update_batch`` in completion order."""
+    done = finished_episodes(episodes, in_flight, teacher.task_space.dim)
+    returns, success = done["returns"], done["success"]
+    teacher.update_batch(done["tasks"], returns, [{"success": bool(s)} for s in success])
+    return {
+        "n_episodes": len(returns),
+        "mean_return": float(returns.mean()) if len(returns) else float("nan"),
+        "success_rate": float(success.mean()) if len(returns) else float("nan"),
     }
 
 
