@@ -269,6 +269,18 @@ _POINT_MASS_SPDL = {
     "max_kl": 0.05,
     "kl_threshold": 8000.0,
 }
+#: CURROT (psclklnk/currot, point mass): the same target, the reference's delta 4.0 (on the
+#: discounted return), epsilon 0.5, 100 particles updated every 20 episodes, waiting for the
+#: threshold; its initial particles are uniform over the bounds, as there.
+_POINT_MASS_CURROT = {
+    "target_mean": _POINT_MASS_SPDL["target_mean"],
+    "target_std": _POINT_MASS_SPDL["target_std"],
+    "perf_lb": 4.0,
+    "epsilon": 0.5,
+    "n_particles": 100,
+    "update_every": 20,
+    "wait_until_threshold": True,
+}
 #: The reference's ALP-GMM settings for PPO on the 3-D point mass.
 _POINT_MASS_ALP = {"random_ratio": 0.3, "fit_rate": 100, "max_history": 500}
 
@@ -299,6 +311,7 @@ register_profile(
             # value (walker and ball catching), never tuned here.
             "spalp": {**_POINT_MASS_ALP, "reward_bound": -0.1},
             "spdl": _POINT_MASS_SPDL,
+            "currot": _POINT_MASS_CURROT,
         },
         source="Klink et al.'s contextual point mass (shared/reference/point-mass-spdl.md)",
         metric="success",

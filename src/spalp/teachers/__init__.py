@@ -1,5 +1,6 @@
 """Curriculum teachers: :class:`RandomTeacher`, :class:`ALPGMM`, :class:`SPALP`, and the
-baselines :class:`RIAC`, :class:`CovarGMM` and :class:`SPDL` (SPDL / SPDL2, Klink et al.).
+baselines :class:`RIAC`, :class:`CovarGMM`, :class:`SPDL` (SPDL / SPDL2, Klink et al.) and
+:class:`CURROT` (Klink et al., 2022).
 
 >>> from spalp import TaskSpace
 >>> from spalp.teachers import make
@@ -13,6 +14,7 @@ import os
 from spalp.teachers.alp_gmm import ALPGMM
 from spalp.teachers.base import STATE_FORMAT_VERSION, Teacher, TeacherStateError
 from spalp.teachers.covar_gmm import CovarGMM
+from spalp.teachers.currot import CURROT
 from spalp.teachers.fits import FitListener, FitRecord
 from spalp.teachers.random import RandomTeacher
 from spalp.teachers.registry import available, get_class, make, register
@@ -22,6 +24,7 @@ from spalp.teachers.spdl import SPDL
 
 __all__ = [
     "ALPGMM",
+    "CURROT",
     "RIAC",
     "SPALP",
     "SPDL",
