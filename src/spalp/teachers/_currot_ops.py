@@ -94,8 +94,11 @@ def _weighted_means(dist: np.ndarray, used: np.ndarray, y: np.ndarray, scale: fl
             weights = np.exp((nearest[rows] - dist[rows, cols]) * scale)
             total = np.bincount(rows, weights=weights, minlength=len(dist))
             return np.bincount(rows, weights=weights * y[cols], minlength=len(dist)) / total
-        weights = np.exp((nearest[:, None] - dist) * scale)
-    weights[~used] = 0.0
+        weights = np.subtract(nearest[:, None], dist)
+        weights *= scale
+        np.exp(weights, out=weights)
+    if not used.all():
+        weights *= used
     return (weights @ y) / weights.sum(axis=1)
 
 
