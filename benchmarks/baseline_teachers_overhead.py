@@ -1,4 +1,5 @@
-"""Overhead of the baseline teachers RIAC, Covar-GMM and SPDL (ALP-GMM alongside for scale).
+"""Overhead of the baseline teachers RIAC, Covar-GMM, SPDL and CURROT (ALP-GMM alongside for
+scale).
 
 Prints (no asserts), per teacher with its default (original) hyperparameters on a 2-D task space:
 
@@ -12,6 +13,9 @@ Prints (no asserts), per teacher with its default (original) hyperparameters on 
 - SPDL: milliseconds per update (one trust-constr solve every 20 episodes from episode 120,
   the 6th iteration counted from 0 as the reference does), median over the run, for the runs
   of :data:`SPDL_RUNS`;
+- CURROT: milliseconds per update (every 20 episodes: buffers, regression, sliced transport
+  plan, 100 candidates for each of the 100 particles), median over the run, for the runs of
+  :data:`CURROT_RUNS`;
 - the size of the state file saved at the end of the run.
 
 Usage::
@@ -19,6 +23,7 @@ Usage::
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/baseline_teachers_overhead.py
     .venv/bin/python benchmarks/baseline_teachers_overhead.py --episodes 5000 --spdl-episodes 2000
     .venv/bin/python benchmarks/baseline_teachers_overhead.py --only-spdl
+    .venv/bin/python benchmarks/baseline_teachers_overhead.py --only-currot
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ import numpy as np
 import spalp.teachers.alp_gmm as alp_module
 import spalp.teachers.covar_gmm as covar_module
 from spalp import TaskSpace
-from spalp.teachers import RIAC, SPDL, Teacher, make
+from spalp.teachers import CURROT, RIAC, SPDL, Teacher, make
 
 
 def reward_of(task: np.ndarray, episode: int, noise: float) -> float:
@@ -116,6 +121,15 @@ def bench_spdl(episodes: int, seed: int, **options: Any) -> tuple[dict[str, floa
     return out, teacher
 
 
+def bench_currot(episodes: int, seed: int, **options: Any) -> tuple[dict[str, float], CURROT]:
+    teacher = make("currot", TaskSpace.unit(2), seed=seed, **options)
+    watch = Stopwatch(teacher._step)
+    teacher._step = watch  # type: ignore[method-assign]  # an instance attribute: timed
+    out = run(teacher, episodes, watch, seed)
+    del teacher._step
+    return out, teacher
+
+
 def bench_mixture_teacher(name: str, module: Any, episodes: int, seed: int,
                           backend: str) -> dict[str, float]:  # fmt: skip
     teacher = make(name, TaskSpace.unit(2), seed=seed, gmm_backend=backend)
@@ -135,6 +149,15 @@ SPDL_RUNS = (
     ("spdl (spdl2)", {}),
     ("spdl (spdl2, perf_lb 0.01)", {"perf_lb": 0.01}),
     ("spdl (spdl)", {"variant": "spdl"}),
+)
+
+
+#: CURROT rows: the default perf_lb (4.0: never reached by rewards in [0, 1]; without
+#: wait_until_threshold every update moves the particles anyway) and a perf_lb these rewards
+#: reach (the threshold, then failures kept and the success buffer's assignments).
+CURROT_RUNS = (
+    ("currot", {}),
+    ("currot (perf_lb 0.05)", {"perf_lb": 0.05}),
 )
 
 
@@ -163,20 +186,32 @@ def main() -> None:
         default=4000,
         help="episodes of the SPDL runs (an update is a constrained solve)",
     )
+    parser.add_argument(
+        "--currot-episodes",
+        type=int,
+        default=4000,
+        help="episodes of the CURROT runs (an update every 20 episodes)",
+    )
     parser.add_argument("--only-spdl", action="store_true", help="run the SPDL rows only")
+    parser.add_argument("--only-currot", action="store_true", help="run the CURROT rows only")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-        f"{os.cpu_count()} CPUs; {args.episodes} episodes ({args.spdl_episodes} for SPDL), "
-        "2-D task space, default options\n"
+        f"{os.cpu_count()} CPUs; {args.episodes} episodes ({args.spdl_episodes} for SPDL, "
+        f"{args.currot_episodes} for CURROT), 2-D task space, default options\n"
     )
-    rows, teacher = ([], None) if args.only_spdl else other_rows(args)
-    spdl_teachers = []
-    for label, options in SPDL_RUNS:
+    only = args.only_spdl or args.only_currot
+    rows, teacher = ([], None) if only else other_rows(args)
+    spdl_teachers, currot_teachers = [], []
+    for label, options in () if args.only_currot else SPDL_RUNS:
         result, spdl = bench_spdl(args.spdl_episodes, args.seed, **options)
         rows.append((label, "-", result, "update"))
         spdl_teachers.append((label, spdl))
+    for label, options in () if args.only_spdl else CURROT_RUNS:
+        result, currot = bench_currot(args.currot_episodes, args.seed, **options)
+        rows.append((label, "-", result, "update"))
+        currot_teachers.append((label, currot))
     print(
         "| teacher | GMM backend | us/episode (median, no split/fit/update) "
         "| us/episode (amortised) "
@@ -201,6 +236,14 @@ def main() -> None:
             f"{label} after {args.spdl_episodes} episodes: {m['n_updates']:.0f} updates, "
             f"{m['n_rejected']:.0f} rejected, {m['n_skipped']:.0f} skipped, reached "
             f"{m['reached']:.0f}, KL to the target {m['kl_to_target']:.3g}"
+        )
+    for label, currot in currot_teachers:
+        m = currot.metrics()
+        print(
+            f"{label} after {args.currot_episodes} episodes: {m['n_updates']:.0f} updates, "
+            f"threshold reached {m['threshold_reached']:.0f}, buffer past delta "
+            f"{m['delta_reached']:.0f}, {m['fail_buffer_size']:.0f} failures kept, mean "
+            f"distance to the target {m['target_distance']:.3g}"
         )
 
 
