@@ -27,6 +27,7 @@ SPACE = TaskSpace([-4.0, 0.5], [4.0, 8.0], names=["position", "width"])
 POINT_MASS = {"target_mean": [2.5, 0.5], "target_std": [4e-3, 3.75e-3], "perf_lb": 4.0,
               "epsilon": 0.5}  # fmt: skip
 FAST = {**POINT_MASS, "n_particles": 30, "update_every": 10}
+RNG = np.random.default_rng(0)
 
 
 def width_learner(task: np.ndarray, i: int) -> float:
@@ -85,19 +86,21 @@ def test_buffer_keeps_the_best_until_delta_then_the_successes() -> None:
     c = np.arange(6, dtype=float)[:, None] / 10
     r = np.array([0.0, 5.0, 1.0, 2.0, 4.0, 3.0])
     empty = (np.empty((0, 1)), np.empty(0))
-    kept_c, kept_r, added, reached = ops.buffer_update(empty, (c, r), 2.5, False, 4, c)
+    kept_c, kept_r, added, reached = ops.buffer_update(empty, (c, r), 2.5, False, 4, c, RNG)
     assert kept_r.tolist() == [2.0, 3.0, 4.0, 5.0] and not reached  # sorted, the 4 best
     assert added.tolist() == [False, True, False, True, True, True]
     np.testing.assert_array_equal(kept_c[:, 0], [0.3, 0.5, 0.4, 0.1])
     # The next batch: episodes at or above the median (4.0) replace the lowest entries, and the
     # old median (4.0) exceeds delta = 2.5.
     batch = (np.array([[0.7], [0.8]]), np.array([4.5, 1.0]))
-    kept_c, kept_r, added, reached = ops.buffer_update((kept_c, kept_r), batch, 2.5, False, 4, c)
+    kept_c, kept_r, added, reached = ops.buffer_update(
+        (kept_c, kept_r), batch, 2.5, False, 4, c, RNG
+    )
     assert kept_r.tolist() == [3.0, 4.0, 4.5, 5.0] and added.tolist() == [True, False] and reached
     # After delta: a success replaces the lowest entry below delta, a failure is not added.
     buffer = (np.array([[0.1], [0.2], [0.3]]), np.array([1.0, 3.0, 2.0]))
     batch = (np.array([[0.7], [0.8]]), np.array([3.5, 0.5]))
-    kept_c, kept_r, added, _ = ops.buffer_update(buffer, batch, 2.5, True, 4, c)
+    kept_c, kept_r, added, _ = ops.buffer_update(buffer, batch, 2.5, True, 4, c, RNG)
     assert kept_r.tolist() == [3.5, 3.0, 2.0] and added.tolist() == [True, False]
 
 
@@ -105,7 +108,7 @@ def test_full_buffer_of_successes_keeps_what_is_closest_to_the_targets() -> None
     buffer = (np.array([[0.0], [0.5], [1.0]]), np.array([3.0, 3.0, 3.0]))
     batch = (np.array([[0.9]]), np.array([4.0]))
     targets = np.array([[0.9], [0.95], [1.0]])
-    kept_c, _, added, _ = ops.buffer_update(buffer, batch, 2.5, True, 3, targets)
+    kept_c, _, added, _ = ops.buffer_update(buffer, batch, 2.5, True, 3, targets, RNG)
     assert sorted(kept_c[:, 0].tolist()) == [0.5, 0.9, 1.0] and added.tolist() == [True]
 
 

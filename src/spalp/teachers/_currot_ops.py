@@ -199,6 +199,7 @@ def buffer_update(
     delta_reached: bool,
     max_size: int,
     targets: np.ndarray,
+    rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """The success buffer after a batch: ``(contexts, returns, added, delta_reached)``, with
     ``added`` flagging the batch's episodes that entered it.
@@ -209,7 +210,8 @@ def buffer_update(
     buffer before the batch exceeds it. After, episodes at or above ``delta`` replace the
     buffer's entries below it (the lowest first) or fill it; in a full buffer of successes the
     ``max_size`` entries of the buffer and the batch's successes assigned to ``targets`` by an
-    optimal assignment by squared distance are kept.
+    optimal assignment by squared distance are kept. Ties in the returns (binary rewards) are
+    broken at random, as the reference's unstable sorts scramble them.
     """
     contexts, returns = buffer
     new_c, new_r = batch
@@ -219,7 +221,7 @@ def buffer_update(
         drop = min(n // 2 + 1, int(added.sum())) if n else 0
         all_r = np.concatenate((new_r[added], returns[drop:]))
         all_c = np.concatenate((new_c[added], contexts[drop:]))
-        order = np.argsort(all_r, kind="stable")[-max_size:]
+        order = np.lexsort((rng.random(len(all_r)), all_r))[-max_size:]
         kept = np.zeros(len(all_r), dtype=bool)
         kept[order] = True
         added[added] = kept[: int(added.sum())]
@@ -237,7 +239,7 @@ def buffer_update(
         return all_c[rows], all_r[rows], added, True
     if int(added.sum()) < int(below.sum()):
         below = np.zeros(n, dtype=bool)
-        below[np.argsort(returns, kind="stable")[: int(added.sum())]] = True
+        below[np.lexsort((rng.random(n), returns))[: int(added.sum())]] = True
     all_c = np.concatenate((new_c[added], contexts[~below]))[:max_size]
     all_r = np.concatenate((new_r[added], returns[~below]))[:max_size]
     return all_c, all_r, added, True

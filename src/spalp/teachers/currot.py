@@ -205,7 +205,7 @@ class CURROT(Teacher):
         buffer = (self._inside(self.success_contexts_), self.success_returns_)
         batch = (self._inside(contexts), returns)
         kept_c, kept_r, added, self.delta_reached_ = ops.buffer_update(
-            buffer, batch, self.perf_lb, self.delta_reached_, n, self._target_samples(n)
+            buffer, batch, self.perf_lb, self.delta_reached_, n, self._target_samples(n), self.rng_
         )
         self.success_contexts_, self.success_returns_ = self._outside(kept_c), kept_r
         if self.threshold_reached_:
