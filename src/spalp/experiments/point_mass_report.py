@@ -27,7 +27,7 @@ from spalp.experiments.data import read_data, write_data
 from spalp.experiments.stats import compare_family, holm
 from spalp.records import EVALUATION, TEACHER_STATE, find_runs, read_csv, read_json, read_run
 
-__all__ = ["PRIMARY", "SOLVED", "collect", "report", "write_outputs"]
+__all__ = ["PRIMARY", "SOLVED", "collect", "replication", "report", "write_outputs"]
 
 #: A run solves the target gate when its final target success rate (%) is at least this.
 SOLVED = 50.0
@@ -216,6 +216,61 @@ def report(rows: list[dict[str, Any]]) -> str:
         family = _fisher_family if metric == "solved" else _welch_family
         lines += family(groups, pairs)
     lines += ["", *_described(rows)]
+    return "\n".join(lines) + "\n"
+
+
+#: The plan's primary metrics.
+PRIMARY_METRICS = ("final_target_return", "solved")
+
+
+def _primary_results(rows: list[dict[str, Any]], metric: str) -> dict[tuple[str, str], tuple]:
+    """Per primary pair: ``(cell text, difference, Holm p)``, Holm over all 15 pairs of the
+    metric as the plan says (Fisher's test for ``solved``, Welch for the others)."""
+    from scipy import stats
+
+    groups = _groups(rows, metric)
+    pairs = _pairs(sorted(groups))
+    if metric == "solved":
+        ps = []
+        for a, b in pairs:
+            x, y = groups[a], groups[b]
+            table = [[int(x.sum()), int(x.size - x.sum())], [int(y.sum()), int(y.size - y.sum())]]
+            ps.append(float(stats.fisher_exact(table).pvalue))
+        cells = {(a, b): (f"{int(groups[a].sum())}/{groups[a].size} vs {int(groups[b].sum())}/"
+                          f"{groups[b].size}", groups[a].mean() - groups[b].mean())
+                 for a, b in pairs}  # fmt: skip
+        holm_ps = dict(zip(pairs, holm(ps), strict=True))
+    else:
+        family = compare_family({f"{a} - {b}": (groups[a], groups[b]) for a, b in pairs})
+        cells, holm_ps = {}, {}
+        for pair, c in zip(pairs, family.values(), strict=True):
+            cells[pair] = (f"{c.difference:+.2f} [{c.low:.2f}, {c.high:.2f}]", c.difference)
+            holm_ps[pair] = c.p_holm
+    return {pair: (*cells[pair], holm_ps[pair]) for pair in PRIMARY if pair in cells}
+
+
+def _verdict(first: tuple, second: tuple) -> str:
+    sig = [r[2] < 0.05 for r in (first, second)]
+    if all(sig) and np.sign(first[1]) == np.sign(second[1]):
+        return "replicated"
+    if not any(sig):
+        return "not significant in either"
+    return "**not replicated**"
+
+
+def replication(first: list[dict[str, Any]], second: list[dict[str, Any]]) -> str:
+    """The plan's primary pairs and metrics in the first run set and in its replication, side
+    by side, each marked as replicated (significant after Holm in both, the same direction),
+    not significant in either, or not replicated."""
+    lines = ["| metric | pair | first run [95 % BCa] | Holm p | replication [95 % BCa] | "
+             "Holm p | verdict |", "|---|---|---:|---:|---:|---:|---|"]  # fmt: skip
+    for metric in PRIMARY_METRICS:
+        a, b = _primary_results(first, metric), _primary_results(second, metric)
+        for pair in PRIMARY:
+            if pair in a and pair in b:
+                lines.append(f"| {metric} | {pair[0]} - {pair[1]} | {a[pair][0]} | "
+                             f"{a[pair][2]:.3g} | {b[pair][0]} | {b[pair][2]:.3g} | "
+                             f"{_verdict(a[pair], b[pair])} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
