@@ -10,7 +10,7 @@ BIN := $(VENV)/bin
 # A CPU build of this torch lies on the project machines' disk; other versions pull GBs of CUDA.
 TORCH := torch==2.13.0
 DEMO_EXTRAS := plot,progress,results,dev
-TEST_EXTRAS := all,ray,syllabus,dev,jax
+TEST_EXTRAS := all,ray,syllabus,dev,jax,docs,release,wandb
 LOCK_DEMO := requirements/demo.txt
 LOCK_TEST := requirements/test.txt
 # The build backend comes from the lock too: no isolated build environment with other versions.

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LOCKS = {"demo": ROOT / "requirements" / "demo.txt", "test": ROOT / "requirements" / "test.txt"}
 EXTRAS = {
     "demo": ("plot", "progress", "results", "dev"),
-    "test": ("all", "ray", "syllabus", "dev", "jax"),
+    "test": ("all", "ray", "syllabus", "dev", "jax", "docs", "release", "wandb"),
 }
 
 
