@@ -112,6 +112,8 @@ class TaskSpace:
         names:
             Optional names of the ``d`` parameters (a Box has none).
 
+        Notes
+        -----
         Raises ``TypeError`` if ``box`` is not a Gymnasium Box and ``ValueError`` if it is not 1-D,
         not floating-point or not bounded. Gymnasium is imported only here (and in :meth:`to_box`).
         """
@@ -149,6 +151,8 @@ class TaskSpace:
             float32 they are rounded to the nearest float32, so a float64 task on a bound may fall
             just outside the Box (build the space with :meth:`from_box` of that Box instead).
 
+        Notes
+        -----
         Raises ``ValueError`` for a non-floating dtype or bounds that overflow it, ``ImportError``
         when Gymnasium is not installed.
         """

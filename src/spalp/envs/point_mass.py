@@ -148,6 +148,8 @@ class PointMassEnv(gymnasium.Env):
     observe_task: append the context to the observation (default True).
     max_episode_steps: the env truncates itself after this many steps (100, as registered).
 
+    Notes
+    -----
     ``info`` holds ``"task"`` (float64 copy of the episode's context), ``"is_success"``,
     ``"distance"`` (m, to the goal) and, from ``step``, ``"crashed"``.
     """

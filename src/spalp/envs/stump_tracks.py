@@ -72,6 +72,8 @@ class StumpTracksEnv(_bw.BipedalWalker):
         Initial task ``(stump_height, obstacle_spacing)`` in TERRAIN_STEP units, within
         :attr:`TASK_SPACE`; ``None`` means :data:`DEFAULT_TASK` ``(0, 6)``.
 
+    Notes
+    -----
     The task in force can be changed with :meth:`set_task` (applies at the next reset) or with
     ``reset(options={"task": task})`` (applies to this reset and stays in force for later ones).
     ``info["task"]`` (float64 array of shape ``(2,)``) reports it from ``reset`` and ``step``.

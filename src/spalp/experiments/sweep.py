@@ -150,6 +150,8 @@ def run_sweep(
     ray_options: Ray backend: ``{"address": ..., "transfer": "return" | "shared"}``, see
         :func:`spalp.experiments.ray_backend.run_ray`.
 
+    Notes
+    -----
     A second sweep on the same ``out`` while this one runs raises :class:`SweepLockedError`.
     """
     if backend not in BACKENDS:

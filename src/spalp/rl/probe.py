@@ -33,6 +33,8 @@ class EchoTaskEnv(gym.Env):
     success:
         Report ``info["is_success"]`` (``task[0] > 0.5``) on the terminal step.
 
+    Notes
+    -----
     Each step's reward is ``1 + sum(task)``, so an episode's return is ``length * (1 + sum(task))``
     (exact in float64 for the small lengths used), and ``info["length"]`` gives the length.
     """

@@ -159,6 +159,8 @@ def train(
         The student, ``"sac"`` or ``"ppo"`` (``None``: the profile's; ``"ppo"`` for the point
         mass, ``"sac"`` otherwise). Fixed for the run: a resumed run keeps its algorithm.
 
+    Notes
+    -----
     Warns (:class:`~spalp.rl.preflight.TrainingSetupWarning`) before training when ``steps``
     cannot pass SAC's ``learning_starts`` or may not reach the teacher's first fit.
     """

@@ -135,6 +135,8 @@ class CurriculumWrapper(gym.Wrapper):
         **info)`` and ``task_space``). It lives in this process: use
         :class:`spalp.rl.vec.CurriculumVecEnv` for SB3 vectorised environments.
 
+    Notes
+    -----
     At each episode end (``terminated or truncated``) the teacher gets
     ``teacher.update(task, episode_return, success=info["is_success"])``, the ``success`` keyword
     only when the env reports ``is_success``. ``episode_return`` is the undiscounted sum of the

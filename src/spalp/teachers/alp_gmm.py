@@ -57,9 +57,9 @@ _GMM_KEYS = GMM_KEYS
 
 @register("alp-gmm", "alpgmm", "alp_gmm")
 class ALPGMM(ALPState, Teacher):
-    """ALP-GMM teacher.
+    """ALP-GMM teacher (defaults: the original implementation's; see ``docs/teachers.md``).
 
-    Parameters (defaults are the original implementation's; see ``docs/teachers.md``)
+    Parameters
     ----------
     task_space: the task space.
     fit_rate: episodes between two mixture fits, and length of the fit window (250).
@@ -92,6 +92,8 @@ class ALPGMM(ALPState, Teacher):
         each cell for lookups (``None``: unbounded); ``max_history`` still caps the whole memory.
     seed: seed of every random draw.
 
+    Notes
+    -----
     Hostile inputs: any finite reward is accepted. ALPs too large for a float (rewards near
     +-1.8e308 without a ``reward_range``) are computed halved, and a fit window whose largest ALP
     exceeds ``2**64`` is fitted with its ALP column scaled by a power of two (the mixture's ALP

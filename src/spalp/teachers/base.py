@@ -101,6 +101,8 @@ class Teacher(ABC):
         Seed of the teacher's ``numpy.random.Generator`` (``None`` draws fresh OS entropy; ``0``
         is a seed like any other). Every random choice of the teacher flows from it.
 
+    Notes
+    -----
     Subclasses implement :meth:`_sample_unit` (a task in the unit cube) and :meth:`_update` and list
     their constructor parameters in :attr:`_param_names`; array state goes through
     :meth:`_get_arrays` / :meth:`_set_arrays`, scalar state through :meth:`_get_scalars` /

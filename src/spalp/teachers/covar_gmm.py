@@ -74,6 +74,8 @@ class CovarGMM(Teacher):
         original controller mapped returns from [-150, 350]); ``None``: rewards as given.
     seed: seed of every random draw (uniform tasks, components, Gaussian draws, EM inits).
 
+    Notes
+    -----
     Any finite reward is accepted: a block whose rewards exceed ``2**64`` in magnitude is fitted
     with its reward column scaled by a power of two (only ratios of progress are used). A fit
     with no usable candidate keeps the previous mixture (uniform tasks before the first), with a

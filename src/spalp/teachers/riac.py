@@ -74,6 +74,8 @@ class RIAC(Teacher):
         given (every decision depends only on differences of mean rewards, but clipping does not).
     seed: seed of every random draw (dimensions, cuts, modes, regions, tasks).
 
+    Notes
+    -----
     Any finite reward is accepted; an ALP too large for a float is stored as the largest float.
     An ``update`` that raises leaves the teacher exactly as it was.
     """

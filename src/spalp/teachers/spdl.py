@@ -130,6 +130,8 @@ class SPDL(Teacher):
     variant: ``"spdl2"`` (default) or ``"spdl"``.
     seed: seed of the context draws.
 
+    Notes
+    -----
     ``update(task, reward, value=v)`` uses ``v`` (a finite number; ``None`` means none) instead of
     ``reward`` as the episode's value. The reference's default ``V`` is its critic's value at the
     episode's first observation (context included), computed at update time for every buffered
