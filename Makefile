@@ -18,7 +18,7 @@ INSTALL = pip install -q --no-build-isolation
 LOCK_VENV := .venv-lock
 LATEST_VENV := .venv-latest
 
-.PHONY: venv venv-all demo test lint bench lock test-latest clean results results-check
+.PHONY: venv venv-all demo test docs dist lint bench lock test-latest clean results results-check
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -39,6 +39,19 @@ test: venv-all
 	$(BIN)/ruff check .
 	SPALP_LOCK=$(LOCK_TEST) MPLBACKEND=Agg $(BIN)/python -m pytest -q
 	$(BIN)/python scripts/results_docs.py --check
+	$(MKDOCS)
+
+# The docs site in site/ (mkdocs.yml): the guide pages, the results, the API reference from the
+# docstrings. --strict: a warning (a broken link, a docstring griffe cannot parse) fails the build.
+MKDOCS = NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet --site-dir site
+docs: venv-all
+	$(MKDOCS)
+
+# The release files in dist/ (sdist and wheel), built with the lock's setuptools, and checked.
+dist: venv-all
+	rm -rf dist
+	$(BIN)/python -m build --no-isolation --outdir dist
+	$(BIN)/twine check --strict dist/*
 
 # The tables of docs/results from the per-run data of docs/results/data/ (scripts/results_docs.py).
 results-check: venv
@@ -81,4 +94,4 @@ test-latest:
 	MPLBACKEND=Agg $(LATEST_VENV)/bin/python -m pytest -q
 
 clean:
-	rm -rf $(VENV) $(LOCK_VENV) $(LATEST_VENV) build dist src/*.egg-info
+	rm -rf $(VENV) $(LOCK_VENV) $(LATEST_VENV) build dist site src/*.egg-info
