@@ -1,9 +1,10 @@
-"""Every Python block of README.md and docs/*.md runs as written, page by page (issue #22 item 3).
+"""Every Python block of README.md and the docs pages runs as written, page by page (#22 item 3).
 
 A page's ```` ```python ```` blocks, concatenated in page order, run as **one script** with the
 test environment's Python in an empty temporary folder, headless (:data:`HEADLESS_ENV`) and under
 a timeout of :data:`TIMEOUT_S` seconds: one test case per page that has a Python block
-(docs/results/ holds reports, not guides, and is not searched).
+(the guide pages in docs/ and its sub-folders such as docs/teachers/; docs/results/ holds reports,
+not guides, and is not searched).
 
 The script keeps each block's lines at their line numbers in the page (the lines between blocks are
 blank), so a traceback's ``line N`` is line N of the page. Conventions a page may use:
@@ -32,7 +33,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The pages whose Python blocks run: the README and the guide pages (not docs/results/).
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+PAGES = [
+    ROOT / "README.md",
+    *sorted(p for p in (ROOT / "docs").rglob("*.md") if "results" not in p.relative_to(ROOT).parts),
+]
 #: Variables set for every page's script: no display, one OpenMP thread.
 HEADLESS_ENV = {
     "MPLBACKEND": "Agg",
@@ -153,7 +157,7 @@ CASES = [path for path in PAGES if _page_blocks(path)]
 
 def test_every_page_is_searched_and_parses() -> None:
     names = {str(p.relative_to(ROOT)) for p in CASES}
-    assert {"README.md", "docs/training.md", "docs/integrations.md"} <= names
+    assert {"README.md", "docs/training.md", "docs/teachers/spdl.md"} <= names
     assert not any(name.startswith("docs/results/") for name in names)
     for path in CASES:
         for block in _page_blocks(path):  # skipped blocks too: they must at least parse
@@ -223,7 +227,7 @@ def test_a_failing_block_fails_its_page_at_its_page_line(tmp_path: Path) -> None
     assert not list((tmp_path / "work").iterdir())
 
 
-@pytest.mark.parametrize("path", CASES, ids=[p.name for p in CASES])
+@pytest.mark.parametrize("path", CASES, ids=[str(p.relative_to(ROOT)) for p in CASES])
 def test_the_page_runs_as_one_script(path: Path, tmp_path: Path) -> None:
     blocks = _page_blocks(path)
     needs = {m for b in blocks if b.skip is None for m in b.needs}
@@ -232,7 +236,7 @@ def test_the_page_runs_as_one_script(path: Path, tmp_path: Path) -> None:
         pytest.skip(f"needs {', '.join(missing)}")
     if all(b.skip is not None for b in blocks):
         pytest.skip("; ".join(b.skip or "" for b in blocks))
-    done = run_page(blocks, path.name, tmp_path)
+    done = run_page(blocks, path.name, tmp_path)  # the script's name: the page's file name
     tail = f"{done.stdout[-3000:]}\n{done.stderr[-6000:]}"
     assert done.returncode == 0, f"{path.name} failed (its lines are the page's):\n{tail}"
     printed = outputs_by_block(done.stdout)
