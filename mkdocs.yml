@@ -4,7 +4,8 @@ site_description: Curriculum teachers for reinforcement learning (Random, ALP-GM
 docs_dir: docs
 site_dir: site
 strict: true
-# The home page is README.md, with its links rewritten for the site (scripts/mkdocs_hooks.py).
+# The home page is README.md and the changelog page CHANGELOG.md, their links rewritten for the
+# site (scripts/mkdocs_hooks.py).
 hooks:
   - scripts/mkdocs_hooks.py
 validation:
@@ -78,6 +79,8 @@ nav:
       - Integrations: integrations.md
       - Architecture: architecture.md
       - Promises: promises.md
+      - Releasing: releasing.md
+      - Changelog: changelog.md
   - Teachers one by one:
       - Random: teachers/random.md
       - ALP-GMM: teachers/alp_gmm.md

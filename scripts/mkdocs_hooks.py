@@ -3,7 +3,8 @@
 The pages are written to be read on a repository browser: the README links ``docs/teachers.md``,
 a guide page may link ``../requirements/test.txt`` or a folder (``data/``). On the site:
 
-- ``docs/index.md`` is replaced by README.md, whose ``docs/...`` links become site links;
+- ``docs/index.md`` is replaced by README.md and ``docs/changelog.md`` by CHANGELOG.md
+  (:data:`INCLUDED`), whose ``docs/...`` links (and links to each other) become site links;
 - a link to a folder of docs/ becomes a link to its ``README.md`` or ``index.md`` page, when it
   has one;
 - a link to a repository file outside docs/, or to a folder without such a page (the site has
@@ -22,6 +23,8 @@ from pathlib import Path
 #: A Markdown inline link that is not an image: ``[text](target)``, the target without spaces.
 _LINK = re.compile(r"(?<!!)\[([^\]\n]+)\]\(([^)\s]+)\)")
 _FENCE = re.compile(r"^\s*(```|~~~)")
+#: Repository files outside docs/ that are pages of the site: {file: its page in docs/}.
+INCLUDED = {"README.md": "index.md", "CHANGELOG.md": "changelog.md"}
 _EXTERNAL = re.compile(r"^([a-z][a-z0-9+.-]*:|#|/)", re.IGNORECASE)
 
 
@@ -49,6 +52,9 @@ def _rewrite(target: str, page_in_repo: str, docs: str, root: Path, text: str) -
         if on_site:
             return None  # a page of the site linking a page of the site: mkdocs checks it
         return f"[{text}]({posixpath.relpath(resolved, site_dir)}{hash_}{anchor})"
+    if resolved in INCLUDED:
+        new = posixpath.relpath(posixpath.join(docs, INCLUDED[resolved]), site_dir)
+        return f"[{text}]({new}{hash_}{anchor})"
     if not (root / resolved).exists():
         return None
     return _as_code(resolved + "/" if (root / resolved).is_dir() else resolved, text)
@@ -79,10 +85,11 @@ def rewrite_links(markdown: str, page_in_repo: str, root: Path, docs: str = "doc
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:
-    """mkdocs hook: the home page is the README; every page's links are fixed for the site."""
+    """mkdocs hook: the pages of :data:`INCLUDED` from their files; every page's links fixed."""
     root = _root(config)
     docs = Path(config.docs_dir).resolve().relative_to(root).as_posix()
-    if page.file.src_uri == "index.md":
-        readme = (root / "README.md").read_text(encoding="utf-8")
-        return rewrite_links(readme, "README.md", root, docs)
+    for name, site_page in INCLUDED.items():
+        if page.file.src_uri == site_page:
+            text = (root / name).read_text(encoding="utf-8")
+            return rewrite_links(text, name, root, docs)
     return rewrite_links(markdown, f"{docs}/{page.file.src_uri}", root, docs)
