@@ -196,6 +196,8 @@ class SpalpTaskWrapper(TaskWrapper):
     spalp_task_space:
         The env's spalp :class:`~spalp.tasks.TaskSpace`.
 
+    Notes
+    -----
     A reset without ``new_task`` keeps the env's current task (``TaskWrapper``'s own reset would
     take a ``seed`` or ``options`` for the task). Tasks change at resets only: ``change_task``
     (used by ``GymnasiumSyncWrapper(change_task_on_completion=True)``) raises.
