@@ -92,10 +92,12 @@ def plot_curves(runs: Iterable[RunLike], out_png: PathLike) -> Path:
 
 
 def _eval_columns(evaluation: dict[str, np.ndarray]) -> list[str]:
-    """The curve columns of an RL run's evaluation: ``percent_mastered`` or the rate columns."""
+    """The curve columns of an RL run's evaluation: ``percent_mastered``, the rate columns, or
+    ``mean_return`` (a gym env evaluated without a threshold)."""
     if "percent_mastered" in evaluation:
         return ["percent_mastered"]
-    return [c for c in evaluation if "_rate_" in c]
+    rates = [c for c in evaluation if "_rate_" in c]
+    return rates or (["mean_return"] if "mean_return" in evaluation else [])
 
 
 def plot_eval_curve(runs: Iterable[RunLike], out_png: PathLike) -> Path:
@@ -120,15 +122,17 @@ def plot_eval_curve(runs: Iterable[RunLike], out_png: PathLike) -> Path:
     colour = dict(zip(order, colours(len(order)), strict=True))
     fig, axes = panel_grid(len(groups), (6.0, 4.3))
     for ax, (env, by_teacher) in zip(axes, groups.items(), strict=True):
-        rates = False
+        rates = returns = False
         for teacher, group in by_teacher.items():
             columns = _eval_columns(evals[id(group[0])])
-            rates = rates or columns != ["percent_mastered"]
+            rates = rates or columns not in (["percent_mastered"], ["mean_return"])
+            returns = columns == ["mean_return"]
             for j, col in enumerate(columns):
                 curves = [
                     (evals[id(r)]["step"], evals[id(r)][col]) for r in group if col in evals[id(r)]
                 ]
-                name = teacher if col == "percent_mastered" else f"{teacher}: {col}"
+                plain = col in ("percent_mastered", "mean_return")
+                name = teacher if plain else f"{teacher}: {col}"
                 _band(
                     ax,
                     curves,
@@ -139,6 +143,8 @@ def plot_eval_curve(runs: Iterable[RunLike], out_png: PathLike) -> Path:
                     ms=3,
                 )
         ylabel = "success rate (%)" if rates else "test tasks mastered (%)"
+        if returns and not rates:
+            ylabel = "mean test return"
         _finish(ax, env, "environment steps", ylabel)
     fig.suptitle("Test-set evaluation: mean ± standard error over seeds (n = number of seeds)")
     fig.tight_layout()

@@ -134,11 +134,14 @@ class RunRecord:
 
 
 def headline_column(evaluation: dict[str, np.ndarray]) -> str | None:
-    """The evaluation column a curve shows: ``percent_mastered``, else the first catch rate."""
+    """The evaluation column a curve shows: ``percent_mastered``, else the first catch rate, else
+    ``mean_return``."""
     if "percent_mastered" in evaluation:
         return "percent_mastered"
     rates = [c for c in evaluation if "_rate_" in c]
-    return rates[0] if rates else None
+    if rates:
+        return rates[0]
+    return "mean_return" if "mean_return" in evaluation else None  # a gym env, no threshold
 
 
 def evaluation_metrics(run_dir: str | os.PathLike[str]) -> dict[str, float | int]:

@@ -27,7 +27,9 @@ Training (``spalp train`` / ``spalp evaluate``):
   (episodes of a policy), :mod:`spalp.rl.metrics` (% mastered, catch rates),
   :mod:`spalp.rl.eval_logs` (``evaluation.csv``), :mod:`spalp.rl.evaluator` (a profile's metric
   on its test sets), :mod:`spalp.rl.eval_progress`; :mod:`spalp.rl.evaluation` re-exports them.
-- :mod:`spalp.rl.profiles`: per-environment training defaults (task space, return range, SAC).
+- :mod:`spalp.rl.profiles`: per-environment training defaults (task space, return range, SAC);
+  :mod:`spalp.rl.gym_profiles`: :func:`~spalp.rl.gym_profiles.gym_profile`, the profile of any
+  registered Gymnasium env (``spalp train gym:<ID> --task NAME=LOW:HIGH``).
 - :mod:`spalp.rl.config`: the config file schema (TOML / YAML / JSON).
 - :mod:`spalp.rl.cli`: the ``spalp train`` and ``spalp evaluate`` sub-commands.
 - :mod:`spalp.rl.probe`: :class:`~spalp.rl.probe.EchoTaskEnv`, a tiny task-echoing env for tests.

@@ -25,7 +25,7 @@ from typing import Any
 
 from spalp.rl.config import ALGOS, TRAIN_ARGS
 from spalp.rl.sac import TORCH_THREADS
-from spalp.schema import OUT, flag_type
+from spalp.schema import OUT, Field, flag_type
 
 __all__ = ["add_evaluate_parser", "add_train_parser", "run_evaluate", "run_train"]
 
@@ -48,6 +48,26 @@ def _arg(key: str) -> Any:
     return flag_type(TRAIN_ARGS[key], key)
 
 
+def _task_flag(text: str) -> tuple[str, float, float]:
+    """The argparse type of ``--task NAME=LOW:HIGH``."""
+    from spalp.rl.gym_profiles import parse_task
+
+    try:
+        return parse_task(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _range_flag(text: str) -> tuple[float, float]:
+    """The argparse type of ``--return-range LOW:HIGH``."""
+    from spalp.rl.gym_profiles import parse_range
+
+    try:
+        return parse_range(text, "--return-range")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``train ENV --teacher T --steps N --eval-every E ...`` to argparse ``subparsers``."""
     p = subparsers.add_parser(
@@ -58,7 +78,32 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         "a curriculum teacher; evaluates on the fixed test set every --eval-every steps and "
         "checkpoints after each evaluation.",
     )
-    p.add_argument("env", help=f"training profile: {', '.join(_profiles())}")
+    p.add_argument(
+        "env", nargs="?", default=None,
+        help=f"training profile ({', '.join(_profiles())}) or gym:<ID>, any registered "
+        "Gymnasium env with --task (default: the config's [env] id)",
+    )  # fmt: skip
+    g = p.add_argument_group("gym:<ID> envs")
+    g.add_argument(
+        "--task", action="append", type=_task_flag, default=None, metavar="NAME=LOW:HIGH",
+        help="one task dimension: an attribute of env.unwrapped set at every reset, with its "
+        "range (repeat for more)",
+    )  # fmt: skip
+    g.add_argument(
+        "--threshold", type=flag_type(Field(float), "threshold"), default=None,
+        help="a test task is mastered when its return is above this (default: none; the "
+        "evaluation reports the mean test return)",
+    )  # fmt: skip
+    g.add_argument(
+        "--test-set", default=None, metavar="FILE",
+        help='test-set JSON file {"tasks": [[...], ...]} (default: 50 tasks drawn uniformly '
+        "with a fixed seed); the run records its tasks in test_set.json",
+    )  # fmt: skip
+    g.add_argument(
+        "--return-range", type=_range_flag, default=None, metavar="LOW:HIGH",
+        help="episode returns mapped to teacher rewards 0 and 1 (ALP-GMM, SPALP; default: raw "
+        "returns)",
+    )  # fmt: skip
     p.add_argument(
         "--teacher", required=True, help=f"the curriculum teacher: {', '.join(_teachers())}"
     )
@@ -138,13 +183,19 @@ def _printed_setup_warnings(command: str) -> Iterator[None]:
 
 def run_train(args: argparse.Namespace) -> int:
     """Handler of ``spalp train``: train, then print the final evaluation and the run directory."""
+    from spalp.rl.gym_profiles import resolve_profile
     from spalp.rl.reevaluate import last_evaluation
     from spalp.rl.train import train
 
     try:
+        profile = resolve_profile(
+            args.env, tasks=args.task, threshold=args.threshold, test_set=args.test_set,
+            return_range=args.return_range, config=args.config, out=args.out,
+            resume=args.resume, algo=args.algo,
+        )  # fmt: skip
         with _printed_setup_warnings("train"):
             run_dir = train(
-                args.env,
+                profile,
                 args.teacher,
                 steps=args.steps,
                 eval_every=args.eval_every,

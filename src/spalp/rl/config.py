@@ -43,6 +43,9 @@ counts have maxima, strings are not booleans::
     [env]
     max_episode_steps = 2000  # None / absent: the registered limit
     kwargs = {}           # gym.make keyword arguments
+    id = "gym:Pendulum-v1"    # the env, instead of spalp train's ENV (a profile or gym:<ID>)
+    [env.task]            # gym:<ID> envs: each task dimension, an attribute of env.unwrapped
+    g = [8.0, 12.0]
 
     [evaluation]
     n_tasks = 50          # evaluate the first n tasks of the test set (of each, if several)
@@ -50,6 +53,7 @@ counts have maxima, strings are not booleans::
     max_episode_steps = 2000  # test episode limit (default: the training env's)
     seed = 0              # test episode i is reset with seed + i (and seeds stochastic actions)
     deterministic = true  # mean actions (default: the profile's; ball catching samples actions)
+    test_set = "original" # a named test set of the profile; gym:<ID> envs: a test-set JSON file
 
     [checkpoint]
     keep_models = 2       # model files kept (the newest); 0 keeps all. Teacher states are all kept
@@ -197,6 +201,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "env": {
         "max_episode_steps": Field(int, ge=1, le=MAX_EPISODE_STEPS, nullable=True),
         "kwargs": Field(dict, help="gym.make keyword arguments"),
+        "id": Field(str, help="the env: a training profile or gym:<ID>"),
+        "task": Field(dict, help="gym:<ID> envs: {attribute: [low, high]}"),
     },
     "evaluation": {
         "n_tasks": Field(int, ge=1, le=10**6, nullable=True),
@@ -204,7 +210,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "max_episode_steps": Field(int, ge=1, le=MAX_EPISODE_STEPS, nullable=True),
         "seed": SEED,
         "deterministic": Field(bool, nullable=True, help="absent: the profile's"),
-        "test_set": Field(str, nullable=True, help="a named test set of the profile"),
+        "test_set": Field(
+            str, nullable=True, help="a named test set of the profile (gym:<ID>: a file)"
+        ),
     },
     "checkpoint": {
         "keep_models": Field(int, ge=0, le=10**6, help="0 keeps all"),

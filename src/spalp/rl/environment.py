@@ -13,7 +13,7 @@ from spalp.rl.profiles import TrainingProfile
 if TYPE_CHECKING:
     import gymnasium as gym
 
-__all__ = ["check_env", "env_kwargs", "make_env"]
+__all__ = ["ProfileEnv", "check_env", "env_kwargs", "make_env"]
 
 
 def env_kwargs(cfg: dict[str, Any], profile: TrainingProfile, *, evaluation: bool) -> dict:
@@ -28,12 +28,29 @@ def env_kwargs(cfg: dict[str, Any], profile: TrainingProfile, *, evaluation: boo
 
 
 def make_env(profile: TrainingProfile, kwargs: dict[str, Any]) -> gym.Env:
-    """``gym.make(profile.env_id, **kwargs)`` (after registering spalp's ids)."""
-    import gymnasium as gym
+    """``gym.make(profile.env_id, **kwargs)`` (after registering spalp's ids), in
+    :class:`~spalp.envs.task_params.TaskParams` when the profile says ``task_params``."""
+    return ProfileEnv(profile, kwargs)()
 
-    import spalp.envs  # noqa: F401 - registers the spalp ids
 
-    return gym.make(profile.env_id, **kwargs)
+class ProfileEnv:
+    """A picklable no-argument factory of a profile's env (for subprocess env workers)."""
+
+    def __init__(self, profile: TrainingProfile, kwargs: dict[str, Any]):
+        self.env_id, self.kwargs = profile.env_id, dict(kwargs)
+        self.task_space = profile.task_space if profile.task_params else None
+
+    def __call__(self) -> gym.Env:
+        import gymnasium as gym
+
+        import spalp.envs  # noqa: F401 - registers the spalp ids
+
+        env = gym.make(self.env_id, **self.kwargs)
+        if self.task_space is None:
+            return env
+        from spalp.envs.task_params import TaskParams
+
+        return TaskParams(env, self.task_space)
 
 
 def check_env(profile: TrainingProfile, cfg: dict[str, Any]) -> int | None:

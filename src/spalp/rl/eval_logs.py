@@ -22,6 +22,7 @@ from spalp.rl.metrics import (
     mastery_text,
     rate_label,
     rate_text,
+    return_text,
 )
 
 __all__ = ["EvaluationLog", "RateLog"]
@@ -111,12 +112,16 @@ class EvaluationLog(_CsvLog):
         The CSV file (created on the first :meth:`append`).
     n_tasks:
         Number of test tasks (return columns); an existing file with another count is an error.
+    mastery:
+        False for an evaluation without a threshold: the second column is then ``mean_return``.
     """
 
-    def __init__(self, path: str | os.PathLike[str], n_tasks: int):
+    def __init__(self, path: str | os.PathLike[str], n_tasks: int, *, mastery: bool = True):
         self.path = Path(path)
         self.n_tasks = int(n_tasks)
-        self.columns = ["step", "percent_mastered"] + [f"return_{i:02d}" for i in range(n_tasks)]
+        self.mastery = bool(mastery)
+        head = "percent_mastered" if mastery else "mean_return"
+        self.columns = ["step", head] + [f"return_{i:02d}" for i in range(n_tasks)]
         if self.path.exists():
             self.rows()  # fail early on a file of another layout
 
@@ -129,7 +134,7 @@ class EvaluationLog(_CsvLog):
             raise ValueError(
                 f"evaluation has {result.returns.shape} returns, the log expects {self.n_tasks}"
             )
-        row: Row = {"step": int(step), "percent_mastered": result.percent_mastered}
+        row: Row = {"step": int(step), self.columns[1]: result.scalars()[self.columns[1]]}
         row.update({f"return_{i:02d}": float(r) for i, r in enumerate(result.returns)})
         self._write([*self.rows(), row])
 
@@ -137,6 +142,8 @@ class EvaluationLog(_CsvLog):
         """``row`` in words: ``50.0% mastered (1/2 test tasks), mean return -80.1``."""
         returns = [row[c] for c in self.columns[2:]]
         mean = sum(returns) / len(returns) if returns else float("nan")
+        if not self.mastery:
+            return return_text(mean, self.n_tasks)
         percent = row["percent_mastered"]
         counts = (round(percent * self.n_tasks / 100), self.n_tasks)
         return mastery_text(percent, mean, counts)

@@ -11,6 +11,7 @@ sets in order.
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -48,6 +49,18 @@ def _mastery_set(profile: TrainingProfile, ev: dict[str, Any]) -> str:
     return profile.test_sets[name]
 
 
+def _mastery_tasks(profile: TrainingProfile, ev: dict[str, Any], n: int | None) -> np.ndarray:
+    """The ``"mastery"`` metric's tasks: the profile's own ``test_tasks``, or a test set file's."""
+    if profile.test_tasks is None:
+        return first_tasks(_mastery_set(profile, ev), n, profile.name)
+    tasks = np.array(profile.test_tasks, dtype=np.float64)
+    if n is not None and n > len(tasks):
+        raise ValueError(
+            f"[evaluation] n_tasks = {n} but the {profile.name} test set has {len(tasks)} tasks"
+        )
+    return tasks if n is None else tasks[:n]
+
+
 class Evaluator:
     """``evaluator(model)`` evaluates an SB3 model (SAC or PPO); ``log(path)`` opens its CSV.
 
@@ -70,7 +83,7 @@ class Evaluator:
         self.deterministic: bool = profile.deterministic_eval if det is None else det
         n = ev["n_tasks"]
         if profile.metric == "mastery":
-            self.sets = {"test": first_tasks(_mastery_set(profile, ev), n, profile.name)}
+            self.sets = {"test": _mastery_tasks(profile, ev, n)}
             threshold = ev["threshold"]
             self.threshold = profile.mastery_threshold if threshold is None else float(threshold)
         else:
@@ -100,7 +113,7 @@ class Evaluator:
     def run_set(self, predict: Predict, name: str) -> EvaluationResult:
         """One episode per task of test set ``name``."""
         desc = "evaluating" if self.profile.metric == "mastery" else f"evaluating {name}"
-        return evaluate_tasks(
+        result = evaluate_tasks(
             predict,
             lambda: make_env(self.profile, self.env_kwargs),
             self.sets[name],
@@ -111,6 +124,9 @@ class Evaluator:
             desc=desc,
             discount=self.profile.return_discount,
         )
+        if self.profile.metric == "mastery" and self.threshold is None:
+            return replace(result, thresholded=False)  # the mean return is the metric
+        return result
 
     def __call__(self, model: BaseAlgorithm) -> EvaluationResult | SuccessEvaluation:
         """Evaluate ``model`` on every test set."""
@@ -125,7 +141,7 @@ class Evaluator:
     def log(self, path: str | os.PathLike[str]) -> EvaluationLog | RateLog:
         """The CSV log of this evaluation's results at ``path``."""
         if self.profile.metric == "mastery":
-            return EvaluationLog(path, len(self.sets["test"]))
+            return EvaluationLog(path, len(self.sets["test"]), mastery=self.threshold is not None)
         return RateLog(
             path, list(self.sets), prefix=self.profile.rate_name,
             return_name=self.profile.return_name,

@@ -18,7 +18,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["EvaluationResult", "SuccessEvaluation", "mastery_text", "rate_label", "rate_text"]
+__all__ = [
+    "EvaluationResult",
+    "SuccessEvaluation",
+    "mastery_text",
+    "rate_label",
+    "rate_text",
+    "return_text",
+]
 
 
 def mean_or_nan(values: np.ndarray) -> float:
@@ -52,6 +59,11 @@ def rate_text(
     return f"{label} ({name}) {rate:.1f}%{of}, {words} {mean_return:.1f}"
 
 
+def return_text(mean_return: float, n: int) -> str:
+    """``"mean return 112.0 over 50 test tasks"`` (an evaluation without a threshold)."""
+    return f"mean return {mean_return:.1f} over {n} test tasks"
+
+
 @dataclass(frozen=True)
 class EvaluationResult:
     """Outcome of one evaluation on one test set.
@@ -64,6 +76,8 @@ class EvaluationResult:
     returns: np.ndarray
     mastered: np.ndarray
     successes: np.ndarray | None = None
+    #: False when no threshold was given: the mean return is then the result's metric.
+    thresholded: bool = True
 
     @property
     def percent_mastered(self) -> float:
@@ -79,14 +93,20 @@ class EvaluationResult:
 
     def scalars(self) -> dict[str, float]:
         """Logged values (TensorBoard ``eval/<key>``)."""
+        if not self.thresholded:
+            return {"mean_return": mean_or_nan(self.returns)}
         return {"percent_mastered": self.percent_mastered, "mean_return": mean_or_nan(self.returns)}
 
     def headline(self) -> str:
         """Short text for a progress bar (``mastered 50%``)."""
+        if not self.thresholded:
+            return f"mean return {mean_or_nan(self.returns):.1f}"
         return f"mastered {self.percent_mastered:.0f}%"
 
     def summary(self) -> str:
         """One line: ``50.0% mastered (1/2 test tasks), mean return -80.1``."""
+        if not self.thresholded:
+            return return_text(mean_or_nan(self.returns), int(self.returns.size))
         counts = (int(self.mastered.sum()), int(self.mastered.size))
         return mastery_text(self.percent_mastered, mean_or_nan(self.returns), counts)
 

@@ -79,7 +79,8 @@ def load_model(checkpoint: dict[str, Any], venv: VecEnv, cfg: dict[str, Any]) ->
 
 
 def ppo_predictor(model: PPO, rng: np.random.Generator) -> Any:
-    """``predict(obs) -> actions`` sampling PPO's Gaussian policy with noise from ``rng``.
+    """``predict(obs) -> actions`` sampling PPO's Gaussian policy with noise from ``rng``
+    (a discrete action space: its categorical policy, with ``rng``'s uniform draws).
 
     Actions are ``mean + std * eps`` (``eps ~ N(0, 1)`` from ``rng``, not torch's generator),
     clipped to the action box as SB3 clips them when stepping the env.
@@ -92,6 +93,11 @@ def ppo_predictor(model: PPO, rng: np.random.Generator) -> Any:
         obs_t, _ = policy.obs_to_tensor(obs)
         with torch.no_grad():
             dist = policy.get_distribution(obs_t).distribution
+        if isinstance(dist, torch.distributions.Categorical):  # a discrete action space
+            probs = dist.probs.cpu().numpy().astype(np.float64)
+            cum = np.cumsum(probs / probs.sum(axis=1, keepdims=True), axis=1)
+            draws = rng.random((len(probs), 1))
+            return np.minimum((draws > cum).sum(axis=1), probs.shape[1] - 1)
         mean, std = dist.mean.cpu().numpy(), dist.stddev.cpu().numpy()
         action = mean + std * rng.standard_normal(mean.shape)
         return np.clip(action, model.action_space.low, model.action_space.high)

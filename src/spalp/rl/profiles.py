@@ -27,6 +27,8 @@ from math import pi
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 from spalp.tasks import TaskSpace
 
 __all__ = [
@@ -53,14 +55,15 @@ class TrainingProfile:
         The env's task space (checked against ``env.unwrapped.task_space`` when it has one).
     reward_range:
         ``(low, high)`` episode returns mapped to teacher rewards 0 and 1 (clipped), passed as the
-        ``reward_range`` option of teachers that take one (ALP-GMM, SPALP).
+        ``reward_range`` option of teachers that take one (ALP-GMM, SPALP); ``None``: the
+        teachers get the raw returns.
     test_set:
         ``"mastery"`` metric: file name in ``spalp/data`` of the default test set (see
         :mod:`spalp.rl.test_sets`); ``test_sets`` may name alternatives, chosen with the config's
         ``[evaluation] test_set``.
     mastery_threshold:
         ``"mastery"`` metric: a test task is mastered when its episode's return is strictly above
-        this.
+        this. ``None`` (only with ``test_tasks``): the evaluation reports the mean test return.
     sac:
         SAC settings overriding :data:`spalp.rl.config.SAC_DEFAULTS` for this env.
     env_kwargs:
@@ -88,6 +91,15 @@ class TrainingProfile:
         PPO settings overriding :data:`spalp.rl.config.PPO_DEFAULTS` for this env.
     return_discount:
         ``gamma`` of the returns the teacher gets and the evaluation reports (1: undiscounted).
+    test_tasks:
+        ``"mastery"`` metric: the test tasks themselves, ``(n, d)`` in task units, instead of a
+        ``test_set`` file (the profiles of :func:`spalp.rl.gym_profiles.gym_profile`).
+    task_params:
+        Wrap the made env in :class:`~spalp.envs.task_params.TaskParams` over ``task_space``
+        (each task name an attribute of ``env.unwrapped``), for envs that take no task.
+    spec:
+        The arguments that rebuild the profile, stored in ``run.json`` as ``gym_env``
+        (``None`` for the registered profiles).
     hold_position_init:
         Zero the actor's mean output layer after building SAC, so that the initial policy's mean
         action is exactly 0 for every observation (:func:`spalp.rl.sac.init_hold_position`). For
@@ -97,7 +109,7 @@ class TrainingProfile:
     name: str
     env_id: str
     task_space: TaskSpace
-    reward_range: tuple[float, float]
+    reward_range: tuple[float, float] | None
     test_set: str = ""
     mastery_threshold: float | None = None
     sac: Mapping[str, Any] = field(default_factory=dict)
@@ -112,6 +124,9 @@ class TrainingProfile:
     algo: str = "sac"
     ppo: Mapping[str, Any] = field(default_factory=dict)
     return_discount: float = 1.0
+    test_tasks: Any = field(default=None, compare=False)
+    task_params: bool = False
+    spec: dict[str, Any] | None = field(default=None, compare=False)
 
     @property
     def return_name(self) -> str:
@@ -129,14 +144,27 @@ class TrainingProfile:
                 f"profile {self.name!r}: return_discount must be in (0, 1], got "
                 f"{self.return_discount!r}"
             )
-        lo, hi = self.reward_range
-        if not float(lo) < float(hi):
-            raise ValueError(f"profile {self.name!r}: reward_range needs low < high, got {lo, hi}")
+        if self.reward_range is not None:
+            lo, hi = self.reward_range
+            if not float(lo) < float(hi):
+                raise ValueError(
+                    f"profile {self.name!r}: reward_range needs low < high, got {lo, hi}"
+                )
+        if self.test_tasks is not None:
+            tasks = np.array(self.test_tasks, dtype=np.float64)
+            if tasks.ndim != 2 or tasks.shape[1] != self.task_space.dim or not len(tasks):
+                raise ValueError(
+                    f"profile {self.name!r}: test_tasks must be (n, {self.task_space.dim}), got "
+                    f"shape {tasks.shape}"
+                )
+            tasks.setflags(write=False)
+            object.__setattr__(self, "test_tasks", tasks)
         if self.metric == "mastery":
-            if not self.test_set or self.mastery_threshold is None:
+            has_set = bool(self.test_set) or self.test_tasks is not None
+            if not has_set or (self.mastery_threshold is None and self.test_tasks is None):
                 raise ValueError(
                     f"profile {self.name!r}: the 'mastery' metric needs test_set and "
-                    "mastery_threshold"
+                    "mastery_threshold (or test_tasks)"
                 )
         elif self.metric == "success":
             if not self.test_sets:
@@ -178,7 +206,8 @@ def get_profile(name: str) -> TrainingProfile:
             return profile
     raise ValueError(
         f"unknown environment {name!r}; training profiles: {', '.join(sorted(PROFILES))} "
-        f"(or their Gymnasium ids: {', '.join(p.env_id for p in PROFILES.values())})"
+        f"(or their Gymnasium ids: {', '.join(p.env_id for p in PROFILES.values())}); any "
+        f"other registered Gymnasium env: gym:{name} --task NAME=LOW:HIGH"
     )
 
 

@@ -8,8 +8,8 @@ from typing import Any
 
 from spalp.rl.config import TRAIN_ARGS, resolve_config
 from spalp.rl.evaluator import Evaluator
+from spalp.rl.gym_profiles import profile_of_run
 from spalp.rl.metrics import EvaluationResult, SuccessEvaluation
-from spalp.rl.profiles import get_profile
 from spalp.rl.run_files import CKPT_DIR, EVAL_FILE, REEVAL_FILE, read_run_file
 from spalp.rl.run_plan import stored_setting
 from spalp.schema import check_value
@@ -23,7 +23,7 @@ def _evaluator(
     stored: dict[str, Any], n_tasks: int | None = None, progress: bool = False
 ) -> Evaluator:
     """The evaluation of a run (its ``run.json``); ``n_tasks`` overrides its ``[evaluation]``."""
-    profile = get_profile(stored["env"])
+    profile = profile_of_run(stored)
     cfg = resolve_config(profile.sac, stored["config"], profile.ppo)
     if n_tasks is not None:
         cfg["evaluation"]["n_tasks"] = n_tasks

@@ -26,7 +26,9 @@ from spalp.rl.run_files import CKPT_DIR, RUN_FILE
 __all__ = ["FIXED_ON_RESUME", "RunPlan", "plan_run", "stored_setting"]
 
 #: Settings that must not change when a run is resumed.
-FIXED_ON_RESUME = ("env", "algo", "teacher", "n_envs", "seed", "reward_bound", "config")
+FIXED_ON_RESUME = (
+    "env", "gym_env", "algo", "teacher", "n_envs", "seed", "reward_bound", "config",
+)  # fmt: skip
 #: What a stored run.json without the key means (runs written before the key existed).
 _STORED_DEFAULTS = {"algo": "sac"}
 
@@ -108,6 +110,8 @@ def plan_run(
         "reward_bound": reward_bound,
         "config": user_cfg,
     }
+    if profile.spec is not None:  # a gym env's tasks, test set, threshold (gym_profiles)
+        settings["gym_env"] = profile.spec
     checkpoint = None
     if resume:
         _check_resumable(run_dir, settings, keep_config=config is None, eval_every=eval_every)
@@ -147,9 +151,11 @@ def _check_resumable(
         settings["config"] = stored.get("config", {})
     for key in FIXED_ON_RESUME:
         before = stored_setting(stored, key)
-        if before != settings[key]:
+        if key == "gym_env" and isinstance(before, dict) and isinstance(settings.get(key), dict):
+            _check_same_gym_env(run_dir, before, settings[key])
+        if before != settings.get(key):
             raise ValueError(
-                f"cannot resume {run_dir} with {key} = {settings[key]!r}: the run was started "
+                f"cannot resume {run_dir} with {key} = {settings.get(key)!r}: the run was started "
                 f"with {before!r}"
             )
     before = stored.get("eval_every")
@@ -158,3 +164,15 @@ def _check_resumable(
             f"cannot resume {run_dir} with eval_every = {eval_every} (--eval-every): the run "
             f"evaluates and checkpoints every {before!r} steps; pass --eval-every {before!r}"
         )
+
+
+def _check_same_gym_env(run_dir: Path, before: dict[str, Any], now: dict[str, Any]) -> None:
+    """Name the first gym env setting (tasks, threshold, test set, ...) a resume would change."""
+    for key in sorted(set(before) | set(now)):
+        if before.get(key) != now.get(key):
+            shown = "the test set's tasks" if key == "test_tasks" else f"{key} = {now.get(key)!r}"
+            was = "" if key == "test_tasks" else f" (the run was started with {before.get(key)!r})"
+            raise ValueError(
+                f"cannot resume {run_dir} with {shown}{was}; resume with the run's own settings, "
+                "or leave out --task and the other gym flags to take them from its run.json"
+            )

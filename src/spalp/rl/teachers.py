@@ -34,7 +34,7 @@ def teacher_options(
             )
     own = cfg["teacher"].get(cls.name, {})
     options = {**profile.teacher_options.get(cls.name, {}), **shared, **own}
-    if "reward_range" in params and "reward_range" not in options:
+    if "reward_range" in params and "reward_range" not in options and profile.reward_range:
         options["reward_range"] = list(profile.reward_range)
     if reward_bound is not None:
         if "reward_bound" not in params:

@@ -34,6 +34,7 @@ The point mass has two sets of 50 contexts each (gate position, gate width, fric
 from __future__ import annotations
 
 import json
+import os
 from importlib import resources
 from typing import Any
 
@@ -52,6 +53,7 @@ __all__ = [
     "draw_test_set",
     "first_tasks",
     "load_test_set",
+    "read_test_set_file",
 ]
 
 #: Seed of our own Stump Tracks test set (``"spalp"``).
@@ -112,3 +114,49 @@ def first_tasks(name: str, n: int | None, profile_name: str) -> np.ndarray:
             f"{len(tasks)} tasks"
         )
     return tasks[:n]
+
+
+def read_test_set_file(
+    path: str | os.PathLike[str], space: TaskSpace, *, where: str = "--test-set"
+) -> np.ndarray:
+    """The tasks of one's own test-set JSON file: float64 ``(n, d)``, each checked in ``space``.
+
+    The file holds ``{"tasks": [[...], ...]}`` in ``space``'s order and units, with optionally
+    its ``"task_space"`` (``TaskSpace.to_dict()``, then it must be ``space``), as the files of
+    ``spalp/data`` do; a run's ``test_set.json`` (``{"names": ..., "sets": {"test": ...}}``) is
+    read too. ``ValueError`` naming ``where`` and the file for anything else.
+    """
+    shown = f"{where} {os.fspath(path)}"
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.loads(f.read())
+    except OSError as exc:
+        raise ValueError(f"{shown}: cannot read it ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{shown} is not a JSON text file ({exc})") from None
+    if isinstance(data, dict) and "tasks" not in data and isinstance(data.get("sets"), dict):
+        if list(data.get("names", space.names)) != list(space.names):
+            raise ValueError(
+                f"{shown} holds tasks over {data.get('names')}, the run's are {list(space.names)}"
+            )
+        data = {"tasks": data["sets"].get("test")}
+    if not isinstance(data, dict) or not isinstance(data.get("tasks"), list) or not data["tasks"]:
+        raise ValueError(f"{shown} must hold a JSON object with a non-empty 'tasks' list")
+    if data.get("task_space") is not None:
+        try:
+            declared = TaskSpace.from_dict(data["task_space"])
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ValueError(f"{shown}: its task_space is not one ({exc})") from None
+        if declared != space:
+            raise ValueError(f"{shown} declares {declared!r}; the run's task space is {space!r}")
+    rows = data["tasks"]
+    for i, task in enumerate(rows):
+        if not isinstance(task, list) or len(task) != space.dim:
+            raise ValueError(
+                f"{shown}: task {i} must be a list of {space.dim} numbers "
+                f"({', '.join(space.names)}), got {task!r}"
+            )
+        if any(isinstance(v, bool) or not isinstance(v, int | float) for v in task):
+            raise ValueError(f"{shown}: task {i} must hold numbers, got {task!r}")
+        space.check(task, what=f"{shown}: task {i}")
+    return np.asarray(rows, dtype=np.float64)

@@ -39,11 +39,12 @@ from typing import TYPE_CHECKING, Any
 
 from spalp.records import SUMMARY, evaluation_metrics, teacher_label, write_format, write_json
 from spalp.rl.config import TRAIN_ARGS, VEC_ENV_KINDS
-from spalp.rl.environment import check_env, env_kwargs
+from spalp.rl.environment import ProfileEnv, check_env, env_kwargs
 from spalp.rl.eval_logs import EvaluationLog, RateLog
 from spalp.rl.evaluator import Evaluator
+from spalp.rl.gym_profiles import resolve_profile
 from spalp.rl.preflight import warn_futile_settings
-from spalp.rl.profiles import TrainingProfile, get_profile
+from spalp.rl.profiles import TrainingProfile
 from spalp.rl.reevaluate import evaluate
 from spalp.rl.run_files import (
     CKPT_DIR,
@@ -102,7 +103,7 @@ class _Session:
 
 
 def train(
-    env_id: str,
+    env_id: str | TrainingProfile | None,
     teacher_name: str,
     *,
     steps: int,
@@ -124,7 +125,8 @@ def train(
     Parameters
     ----------
     env_id:
-        Training profile name (``"stump-tracks"``, ``"ball-catching"``) or its Gymnasium id.
+        A profile's name or Gymnasium id (``"stump-tracks"``), ``"gym:<ID>"`` with the config's
+        ``[env.task]``, or a :class:`~spalp.rl.profiles.TrainingProfile` (``gym_profile``).
     teacher_name:
         ``"random"``, ``"alp-gmm"`` or ``"spalp"`` (any registered teacher).
     steps:
@@ -159,12 +161,13 @@ def train(
         The student, ``"sac"`` or ``"ppo"`` (``None``: the profile's; ``"ppo"`` for the point
         mass, ``"sac"`` otherwise). Fixed for the run: a resumed run keeps its algorithm.
 
-    Warns (:class:`~spalp.rl.preflight.TrainingSetupWarning`) before training when ``steps``
-    cannot pass SAC's ``learning_starts`` or may not reach the teacher's first fit.
+    Warns (:class:`~spalp.rl.preflight.TrainingSetupWarning`) when ``steps`` cannot pass
+    SAC's ``learning_starts`` or may not reach the teacher's first fit.
     """
     from spalp.teachers import get_class
 
-    profile = get_profile(env_id)
+    profile = env_id if isinstance(env_id, TrainingProfile) else resolve_profile(
+        env_id, config=config, out=out, resume=resume, algo=algo)  # fmt: skip
     session = _check_session(
         algo=profile.algo if algo is None else algo,
         steps=steps, eval_every=eval_every, n_envs=n_envs, seed=seed, reward_bound=reward_bound,
@@ -352,11 +355,12 @@ def _open_student(
     workers = None
     if ckpt is not None and ckpt["envs"] is not None:
         workers = read_env_states(ckpt["envs"], s.n_envs)
+    kwargs = env_kwargs(plan.cfg, profile, evaluation=False)
     venv = make_curriculum_vec_env(
-        profile.env_id, teacher, s.n_envs, vec_env=s.vec_env,
+        ProfileEnv(profile, kwargs) if profile.task_params else profile.env_id, teacher,
+        s.n_envs, vec_env=s.vec_env,
         # A resumed run must not replay the env randomness of the run's beginning.
-        seed=s.seed + plan.start,
-        env_kwargs=env_kwargs(plan.cfg, profile, evaluation=False), start_method=s.start_method,
+        seed=s.seed + plan.start, env_kwargs=kwargs, start_method=s.start_method,
         discount=profile.return_discount, worker_states=workers,
     )  # fmt: skip
     student = get_student(s.algo)
