@@ -72,8 +72,7 @@ def test_gym_flags_refused_for_a_profile(capsys, tmp_path):
         ('{"tasks": [[9.0, 1.0]]}', "task 0 must be a list of 1 numbers"),
         ('{"tasks": [[true]]}', "task 0 must hold numbers"),
         ('{"tasks": [[20.0]]}', "outside the task space"),
-        ('{"tasks": [[9.0]], "task_space": {"low": [0], "high": [1], "names": ["g"]}}',
-         "declares"),
+        ('{"tasks": [[9.0]], "task_space": {"low": [0], "high": [1], "names": ["g"]}}', "declares"),
     ],
 )
 def test_bad_test_set_files(capsys, tmp_path, content, match):
@@ -94,3 +93,11 @@ def test_bad_config_tasks(capsys, tmp_path):
     assert "[env] id is 'gym:CartPole-v1'" in err
     err = _refused(capsys, tmp_path, "--config", str(config), "--task", "gravity=1:2")
     assert "given twice" in err
+
+
+def test_a_teacher_that_needs_the_return_range_says_so(capsys, tmp_path):
+    out = tmp_path / "run"
+    argv = ["gym:CartPole-v1", "--task", "gravity=8:12", "--teacher", "spalp", "--steps", "64"]
+    code = rl_cli("train", *argv, "--eval-every", "32", "--out", str(out), "--no-progress")
+    assert code == 2 and not out.exists()
+    assert "pass --return-range LOW:HIGH" in capsys.readouterr().err

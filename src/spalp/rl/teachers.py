@@ -34,8 +34,15 @@ def teacher_options(
             )
     own = cfg["teacher"].get(cls.name, {})
     options = {**profile.teacher_options.get(cls.name, {}), **shared, **own}
-    if "reward_range" in params and "reward_range" not in options and profile.reward_range:
-        options["reward_range"] = list(profile.reward_range)
+    if "reward_range" in params and "reward_range" not in options:
+        if profile.reward_range is not None:
+            options["reward_range"] = list(profile.reward_range)
+        elif params["reward_range"].default is inspect.Parameter.empty:
+            raise ValueError(
+                f"the {cls.name} teacher needs the range of the episode returns (mapped to its "
+                "rewards 0 and 1): pass --return-range LOW:HIGH, or set [teacher] reward_range "
+                "= [low, high] in the config"
+            )
     if reward_bound is not None:
         if "reward_bound" not in params:
             raise ValueError(
