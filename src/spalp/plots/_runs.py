@@ -1,6 +1,9 @@
-"""Runs as the figures take them: run directories or :class:`~spalp.records.RunRecord` objects.
+"""Runs as the figures take them: run directories or :class:`~spalp.records.RunRecord` objects;
+the figures of one teacher also take a live teacher or a saved state file
+(:class:`~spalp.records.TeacherRecord`).
 
-Everything read here goes through :mod:`spalp.records` (``read_run`` and the record's readers).
+Everything read here goes through :mod:`spalp.records` (``read_run`` / ``read_source`` and the
+record's readers).
 """
 
 from __future__ import annotations
@@ -10,12 +13,14 @@ from pathlib import Path
 from typing import Any
 
 from spalp.plots._mpl import PathLike
-from spalp.records import RunRecord, read_run
+from spalp.records import RunRecord, TeacherRecord, read_run, read_source
 
 __all__ = [
     "RunLike",
+    "SourceLike",
     "as_record",
     "as_records",
+    "as_source",
     "by_env_and_teacher",
     "first_seeds",
     "teacher_order",
@@ -24,11 +29,19 @@ __all__ = [
 
 #: What a figure function takes for a run: its directory or its record.
 RunLike = PathLike | RunRecord
+#: What a figure of one teacher takes: a run, a live teacher, a state file or their record.
+SourceLike = RunLike | TeacherRecord | Any
 
 
 def as_record(run: RunLike) -> RunRecord:
     """``run`` itself if it is a record, else :func:`spalp.records.read_run` of the directory."""
     return run if isinstance(run, RunRecord) else read_run(run)
+
+
+def as_source(source: SourceLike) -> RunRecord | TeacherRecord:
+    """A run or a teacher, read: :func:`spalp.records.read_source` (a record as it is; a
+    :class:`~spalp.teachers.Teacher` or a state ``.npz`` file as a :class:`TeacherRecord`)."""
+    return read_source(source)
 
 
 def as_records(runs: RunLike | Iterable[RunLike]) -> list[RunRecord]:

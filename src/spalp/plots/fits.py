@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from spalp.plots._mpl import PathLike, pyplot, save
-from spalp.plots._runs import RunLike, as_record
-from spalp.records import FITS, RunRecord, parse_teacher_label
+from spalp.plots._runs import SourceLike, as_source
+from spalp.records import FITS, RunRecord, TeacherRecord, parse_teacher_label, publishes_fits
 
 __all__ = ["SPALP_COLUMNS", "off_spans", "plot_alpha", "read_spalp_fits", "reward_bound"]
 
@@ -22,26 +22,29 @@ __all__ = ["SPALP_COLUMNS", "off_spans", "plot_alpha", "read_spalp_fits", "rewar
 SPALP_COLUMNS = ("alpha", "regularized", "mean_reward")
 
 
-def read_spalp_fits(record: RunRecord) -> dict[str, np.ndarray]:
+def read_spalp_fits(record: RunRecord | TeacherRecord) -> dict[str, np.ndarray]:
     """The run's SPALP fit log: ``fits.csv`` columns as float64 ``(n_fits,)`` arrays.
 
     ``ValueError`` (saying why) for a run without a fit log (a random teacher writes none, or an
     empty one), a fit log without SPALP's columns, or one without rows yet (the bootstrap).
     """
     fits = record.fits()
+    what = FITS if isinstance(record, RunRecord) else "fit records"
     if fits is None:
-        raise ValueError(f"{record.title}: no {FITS} (the {record.teacher} teacher fits nothing)")
+        raise ValueError(f"{record.title}: no {what} ({_why_no_fit(record)})")
     missing = [c for c in SPALP_COLUMNS if c not in fits]
     if missing and fits["episode"].size:
         raise ValueError(
-            f"{record.title}: {FITS} has no {', '.join(missing)} column: alpha plots need SPALP"
+            f"{record.title}: {what} has no {', '.join(missing)} column: alpha plots need SPALP"
         )
     if fits["episode"].size == 0:
-        raise ValueError(f"{record.title}: no fit in {FITS} ({_why_no_fit(record)})")
+        raise ValueError(f"{record.title}: no fit in {what} ({_why_no_fit(record)})")
     return fits
 
 
-def reward_bound(record: RunRecord, fits: dict[str, np.ndarray] | None = None) -> float | None:
+def reward_bound(
+    record: RunRecord | TeacherRecord, fits: dict[str, np.ndarray] | None = None
+) -> float | None:
     """The run's SPALP bound r_b (normalised reward units, in (-1, 0)), as its records hold it:
     a ``reward_bound`` column of ``fits``, the teacher option, or the label's ``rb=``; ``None``
     when none does (a run left at SPALP's default bound does not record it)."""
@@ -73,7 +76,7 @@ def off_spans(episodes: np.ndarray, off: np.ndarray, end: float) -> list[tuple[f
     return spans
 
 
-def _run_end(record: RunRecord, episodes: np.ndarray) -> float:
+def _run_end(record: RunRecord | TeacherRecord, episodes: np.ndarray) -> float:
     """The run's last episode: the toy curve's last row, else one fit interval past the last
     fit (RL curves count env steps, not episodes)."""
     x, _, x_name = record.curve()
@@ -83,16 +86,17 @@ def _run_end(record: RunRecord, episodes: np.ndarray) -> float:
     return float(episodes[-1] + gap)
 
 
-def plot_alpha(run: RunLike, out_png: PathLike) -> Path:
+def plot_alpha(run: SourceLike, out_png: PathLike) -> Path:
     """SPALP's alpha over episodes, with the periods where the squashing was off shaded.
 
     Top panel: the alpha in force after each fit (log scale, unitless; a step function, alpha
     changes only at fits). While the squashing is off alpha is not updated: the last solved alpha
     is drawn dotted and the period shaded grey (the paper's "Evolution of alpha"). Bottom panel:
     the fit window's mean shifted reward (normalised, in [-1, 0]) against the bound r_b (dashed).
-    ``run``: a run directory or record. ``ValueError`` for a run without SPALP fits.
+    ``run``: a run directory or record, a live SPALP teacher or its saved state file (its fit
+    records). ``ValueError`` for a run without SPALP fits.
     """
-    record = as_record(run)
+    record = as_source(run)
     fits = read_spalp_fits(record)
     ep = fits["episode"]
     on = (fits["regularized"] > 0.5) & np.isfinite(fits["alpha"]) & (fits["alpha"] > 0)
@@ -191,8 +195,9 @@ def _alpha_panel(ax: Any, ep: np.ndarray, alpha: np.ndarray, on: np.ndarray, end
     ax.legend(fontsize="small", loc="best")
 
 
-def _why_no_fit(record: RunRecord) -> str:
-    """Why a run's fit log is empty: a teacher that never fits, or one still in its bootstrap."""
-    if record.teacher_name in ("random", "riac", "covar-gmm"):
+def _why_no_fit(record: RunRecord | TeacherRecord) -> str:
+    """Why a run's fit log is empty: a teacher that publishes no fit records (random, the
+    baselines), or one still in its bootstrap."""
+    if not publishes_fits(record):
         return f"the {record.teacher_name} teacher publishes no ALP mixture fits"
     return "the teacher is still in its bootstrap"

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from spalp.plots._mpl import PathLike, pyplot, save
-from spalp.plots._runs import RunLike, as_record
+from spalp.plots._runs import SourceLike, as_source
 from spalp.plots.fits import _why_no_fit
-from spalp.records import MIXTURES, Mixtures, MixtureSnapshot, RunRecord
+from spalp.records import MIXTURES, Mixtures, MixtureSnapshot, RunRecord, TeacherRecord
 from spalp.tasks import TaskSpace
 
 __all__ = ["PAPER_MIXTURE_EPISODES", "ellipse_params", "nearest_snapshots", "plot_mixtures"]
@@ -98,17 +98,18 @@ def _axis_label(space: TaskSpace, i: int) -> str:
     return f"{space.names[i]}  (task units, [{space.low[i]:.3g}, {space.high[i]:.3g}])"
 
 
-def _read(record: RunRecord) -> Mixtures:
+def _read(record: RunRecord | TeacherRecord) -> Mixtures:
+    what = MIXTURES if isinstance(record, RunRecord) else "fit records"
     mixtures = record.mixtures()
     if mixtures is None:
-        raise ValueError(f"{record.title}: no {MIXTURES} (the {record.teacher} teacher fits none)")
+        raise ValueError(f"{record.title}: no {what} ({_why_no_fit(record)})")
     if not mixtures.snapshots:
-        raise ValueError(f"{record.title}: no fit in {MIXTURES} ({_why_no_fit(record)})")
+        raise ValueError(f"{record.title}: no fit in {what} ({_why_no_fit(record)})")
     return mixtures
 
 
 def plot_mixtures(
-    run: RunLike,
+    run: SourceLike,
     out_png: PathLike,
     episodes: Sequence[float] | None = None,
     *,
@@ -123,9 +124,10 @@ def plot_mixtures(
     draw the fits nearest these episodes (default: the first, middle and last fit; the paper
     showed 250, 3000, 6000). ``dims``: the two task dimensions shown when d >= 2 (default the
     first two; the others are marginalised); with d = 1 the panels show the task against the ALP.
-    ``ValueError`` for a run without fits.
+    ``run``: a run directory or record, a live teacher or its saved state file (a loaded
+    teacher holds only its last fit's window and mixture). ``ValueError`` for a run without fits.
     """
-    record = as_record(run)
+    record = as_source(run)
     mixtures = _read(record)
     plane = _Plane(mixtures.task_space, dims)
     chosen = nearest_snapshots(mixtures, episodes)

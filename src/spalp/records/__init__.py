@@ -9,7 +9,9 @@ Run kinds (the toy loop, the SB3 training callbacks) write through it, and ``spa
   the records format version, checkpoint file names;
 - :mod:`spalp.records.fits`: the fit log (``fits.csv``, ``mixtures.npz``) of every run kind;
 - :mod:`spalp.records.runs`: :func:`read_run` for any run directory;
-- :mod:`spalp.records.labels`: teacher labels.
+- :mod:`spalp.records.labels`: teacher labels;
+- :mod:`spalp.records.teachers`: :func:`read_teacher`, a live teacher or a saved state file read
+  as the figures read a run.
 """
 
 from spalp.records.files import (
@@ -52,6 +54,7 @@ from spalp.records.runs import (
     is_run_dir,
     read_run,
 )
+from spalp.records.teachers import TeacherRecord, publishes_fits, read_source, read_teacher
 
 __all__ = [
     "CHECKPOINTS",
@@ -77,6 +80,7 @@ __all__ = [
     "Mixtures",
     "RecordsFormatError",
     "RunRecord",
+    "TeacherRecord",
     "check_format",
     "checkpoint_file",
     "checkpoint_steps",
@@ -85,11 +89,14 @@ __all__ = [
     "headline_column",
     "is_run_dir",
     "parse_teacher_label",
+    "publishes_fits",
     "read_csv",
     "read_fits",
     "read_json",
     "read_mixtures",
     "read_run",
+    "read_source",
+    "read_teacher",
     "teacher_label",
     "write_csv",
     "write_format",

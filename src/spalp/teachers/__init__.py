@@ -13,7 +13,7 @@ import os
 from spalp.teachers.alp_gmm import ALPGMM
 from spalp.teachers.base import STATE_FORMAT_VERSION, Teacher, TeacherStateError
 from spalp.teachers.covar_gmm import CovarGMM
-from spalp.teachers.fits import FitListener, FitRecord
+from spalp.teachers.fits import FitListener, FitLogRow, FitRecord, TaskHistory
 from spalp.teachers.random import RandomTeacher
 from spalp.teachers.registry import available, get_class, make, register
 from spalp.teachers.riac import RIAC
@@ -28,8 +28,10 @@ __all__ = [
     "STATE_FORMAT_VERSION",
     "CovarGMM",
     "FitListener",
+    "FitLogRow",
     "FitRecord",
     "RandomTeacher",
+    "TaskHistory",
     "Teacher",
     "TeacherStateError",
     "available",

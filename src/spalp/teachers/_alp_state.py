@@ -21,6 +21,7 @@ from spalp.teachers._checks import (
 )
 from spalp.teachers._gmm import Mixture, criterion_value
 from spalp.teachers._history import MIN_NEIGHBOURS
+from spalp.teachers.fits import FitRecord
 
 if TYPE_CHECKING:
     from spalp.tasks import TaskSpace
@@ -39,7 +40,7 @@ class ALPState:
         task_space: TaskSpace
         history_: EpisodeHistory
         gmm_: Mixture | None
-        fits_: list[dict[str, float]]
+        fits_: list[FitRecord]
         n_random_samples_: int
         n_gmm_samples_: int
         n_episodes_: int
@@ -59,6 +60,7 @@ class ALPState:
 
         def _reset_state(self) -> None: ...
         def _build_sampler(self) -> None: ...
+        def _finish_restore(self) -> None: ...
 
     def _get_scalars(self) -> dict[str, Any]:
         return {
@@ -176,7 +178,10 @@ class ALPState:
         self._check_history(tasks, rewards, nn_rewards)
         keys = self._FIT_KEYS
         fits = get_float_array(arrays, "fits", (None, len(keys)), finite=False)
-        self.fits_ = [dict(zip(keys, map(float, row), strict=True)) for row in fits]
+        dim = self.task_space.dim
+        self.fits_ = [
+            FitRecord.from_log(dict(zip(keys, map(float, row), strict=True)), dim) for row in fits
+        ]
         self._pending_gmm_arrays = {k: arrays[k] for k in GMM_KEYS if k in arrays}
 
     def _check_history(self, tasks: np.ndarray, rewards: np.ndarray, nn: np.ndarray) -> None:
@@ -216,6 +221,7 @@ class ALPState:
         fits = fits.reshape(len(self.fits_), len(self._FIT_KEYS))
         self._check_fit_schedule(fits[:, 0], n)
         self._check_fit_columns(fits)
+        self._finish_restore()
 
     def _check_fit_schedule(self, episodes: np.ndarray, n: int) -> None:
         """One fit record per fit episode ``first_fit_at + j * fit_rate <= n``, in order."""

@@ -44,7 +44,7 @@ from spalp.teachers._gmm import BACKENDS, COVARIANCE_TYPES, CRITERIA, Mixture, f
 from spalp.teachers._history import TIE_RULES, EpisodeHistory
 from spalp.teachers._memory import RegionHistory
 from spalp.teachers.base import Teacher
-from spalp.teachers.fits import FitRecord
+from spalp.teachers.fits import FitRecord, TaskHistory
 from spalp.teachers.registry import register
 
 __all__ = ["ALPGMM", "RAW_TASK_LIMIT", "SmallFitWindowWarning", "scale_alps"]
@@ -124,6 +124,7 @@ class ALPGMM(ALPState, Teacher):
         "grid_cells",
         "region_history",
     )
+    publishes_fits: ClassVar[bool] = True
     _late_params: ClassVar[dict[str, Any]] = {
         "alp_scale": "none", "memory": "global", "grid_cells": GRID_CELLS_DEFAULT,
         "region_history": None,
@@ -190,7 +191,7 @@ class ALPGMM(ALPState, Teacher):
     def _reset_state(self) -> None:
         d = self.task_space.dim
         self.gmm_: Mixture | None = None
-        self.fits_: list[dict[str, float]] = []
+        self.fits_: list[FitRecord] = []
         self.n_random_samples_ = 0
         self.n_gmm_samples_ = 0
         # Working coordinates: the unit cube, or raw task units (normalize_tasks=False).
@@ -325,12 +326,50 @@ class ALPGMM(ALPState, Teacher):
         if mixture is not None:  # otherwise the previous mixture (if any) stays in force
             self.gmm_ = mixture
             self._build_sampler()
-        self.fits_.append(self._fit_record(alps, mixture))
         fitted = alps if column is None else column
         self._new_fit = FitRecord.from_teacher(
-            self.fits_[-1], self._to_unit(self.history_.tasks[w]), fitted,
+            self._fit_record(alps, mixture), self._to_unit(self.history_.tasks[w]), fitted,
             self._unit_mixture(mixture), **self._record_extras(),
         )  # fmt: skip
+        self.fits_.append(self._new_fit)
+
+    def history(self) -> TaskHistory:
+        """The episodes seen so far in task units (copies): see :class:`TaskHistory`.
+
+        ``history_`` holds the same episodes in the teacher's working coordinates (the unit cube,
+        or task units with ``normalize_tasks=False``) for its own use.
+        """
+        h = self.history_
+        unit = self._to_unit(np.array(h.tasks))
+        rewards, nn = np.array(h.rewards), np.array(h.nn_rewards)
+        with np.errstate(over="ignore"):
+            alps = np.abs(rewards - nn)
+        tasks = self.task_space.low + unit * (self.task_space.high - self.task_space.low)
+        return TaskHistory(tasks=tasks, unit_tasks=unit, rewards=rewards, nn_rewards=nn, alps=alps)
+
+    def _finish_restore(self) -> None:
+        """After a load: the fit records of ``fits_`` rebuilt from the fit log (restored, without
+        windows), the last one with its window and mixture when that mixture is in force."""
+        d, extras = self.task_space.dim, self._restored_extras()
+        records = [
+            FitRecord.from_log(f.log, d, **e) for f, e in zip(self.fits_, extras, strict=True)
+        ]
+        if records and records[-1].k > 0 and self.gmm_ is not None:
+            n = records[-1].episode
+            w = slice(max(0, n - self.fit_rate), n)
+            with np.errstate(over="ignore", invalid="ignore"):  # as the fit saw them
+                alps = self._alp(self.history_.rewards[w], self.history_.nn_rewards[w])
+            column = self._fit_column(alps, w)
+            records[-1] = FitRecord.from_teacher(
+                records[-1].log, self._to_unit(self.history_.tasks[w]),
+                alps if column is None else column, self._unit_mixture(self.gmm_), restored=True,
+                **extras[-1],
+            )  # fmt: skip
+        self.fits_ = records
+
+    def _restored_extras(self) -> list[dict[str, Any]]:
+        """The :meth:`_record_extras` of each fit of the restored fit log."""
+        return [{} for _ in self.fits_]
 
     def _to_unit(self, work: np.ndarray) -> np.ndarray:
         """Working coordinates ``(n, d)`` -> unit cube."""

@@ -109,6 +109,9 @@ class Teacher(ABC):
 
     #: Registry name, set by :func:`spalp.teachers.register`.
     name: ClassVar[str] = ""
+    #: Whether the teacher publishes :class:`~spalp.teachers.FitRecord` s to its fit listeners
+    #: (the ALP-GMM family); the others never call them.
+    publishes_fits: ClassVar[bool] = False
     #: Constructor keyword parameters (besides ``task_space`` and ``seed``), saved with the state.
     _param_names: ClassVar[tuple[str, ...]] = ()
     #: Parameters added after the version-2 state layout, with their defaults (the constructor's).

@@ -42,6 +42,7 @@ from spalp.teachers._checks import (
 )
 from spalp.teachers._gmm import BACKENDS, Mixture, criterion_value, fit_best_mixture
 from spalp.teachers.base import Teacher
+from spalp.teachers.fits import FitLogRow
 from spalp.teachers.registry import register
 
 __all__ = ["REWARD_FIT_EXPONENT", "CovarGMM"]
@@ -147,7 +148,7 @@ class CovarGMM(Teacher):
         self.block_rewards_ = np.empty(self.fit_rate)
         self.block_n_ = 0
         self.gmm_: Mixture | None = None
-        self.fits_: list[dict[str, float]] = []
+        self.fits_: list[FitLogRow] = []
         self.n_random_samples_ = 0
         self.n_gmm_samples_ = 0
         if self.normalize_tasks:
@@ -254,12 +255,12 @@ class CovarGMM(Teacher):
             self.gmm_ = mixture
             self._build_sampler()
         self.fits_.append(
-            {
-                "episode": float(episode),
-                "k": float(0 if mixture is None else mixture.k),
-                "criterion": math.nan if mixture is None else float(mixture.scores[:, 1].min()),
-                "max_lp": 0.0 if mixture is None else float(max(self.progress().max(), 0.0)),
-            }
+            FitLogRow(
+                episode=float(episode),
+                k=float(0 if mixture is None else mixture.k),
+                criterion=math.nan if mixture is None else float(mixture.scores[:, 1].min()),
+                max_lp=0.0 if mixture is None else float(max(self.progress().max(), 0.0)),
+            )
         )
 
     def metrics(self) -> dict[str, float]:
@@ -366,7 +367,7 @@ class CovarGMM(Teacher):
         self.block_rewards_[: len(tasks)] = rewards
         self.block_n_ = len(tasks)
         fits = get_float_array(arrays, "fits", (None, len(_FIT_KEYS)), finite=False)
-        self.fits_ = [dict(zip(_FIT_KEYS, map(float, row), strict=True)) for row in fits]
+        self.fits_ = [FitLogRow(zip(_FIT_KEYS, map(float, row), strict=True)) for row in fits]
         self._pending_gmm_arrays = {k: arrays[k] for k in _GMM_KEYS if k in arrays}
 
     def _check_state(self) -> None:

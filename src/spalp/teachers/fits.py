@@ -6,23 +6,34 @@ episode that triggered it is counted). Everything in it is what the teacher itse
 fitted: nobody downstream recomputes ALPs or reads the teacher's private state. Task coordinates
 are always in the **unit cube** of the task space (whatever the teacher's working coordinates),
 so writers and plots need only the task space to show task units.
+
+The ALP-GMM teachers keep their records in ``fits_`` (one per fit, oldest first). A record also
+reads as its fit-log row, a read-only mapping of floats (``record["k"]``, ``dict(record)``,
+``record == {"episode": 250.0, ...}``), as the rows of ``fits_`` did before they were records.
+A teacher loaded from a state file gets its earlier fits back as records of their log only
+(:attr:`FitRecord.restored`): empty ``tasks`` and ``alps`` and no mixture, except the last fit,
+whose window and mixture are the ones in force (the state file holds no earlier windows; a run's
+``mixtures.npz`` does).
+
+The baselines' ``fits_`` rows (Covar-GMM, RIAC has none) are :class:`FitLogRow`: dicts whose
+keys also read as attributes (``row.episode``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-__all__ = ["FitListener", "FitRecord"]
+__all__ = ["FitListener", "FitLogRow", "FitRecord", "TaskHistory"]
 
 
 @dataclass(frozen=True, eq=False)
-class FitRecord:
-    """One mixture fit.
+class FitRecord(Mapping[str, float]):
+    """One mixture fit; as a mapping, its fit-log row (``record["k"]``, ``dict(record)``).
 
     Attributes
     ----------
@@ -48,6 +59,9 @@ class FitRecord:
     log: the fit's row of the teacher's fit log (``fits_``): name -> float, e.g. ``episode``,
         ``k``, ``mean_alp``, ``criterion`` (and SPALP's ``alpha``, ``regularized``,
         ``mean_reward``). This is what ``fits.csv`` holds.
+    restored: ``True`` for a record rebuilt from a state file's fit log: no window and no
+        mixture (``tasks`` ``(0, d)``, ``alps`` ``(0,)``), except for the last fit, whose
+        window and mixture (the one in force) the teacher rebuilds exactly.
     """
 
     episode: int
@@ -63,6 +77,23 @@ class FitRecord:
     regularized: bool | None = None
     reward_bound: float | None = None
     log: Mapping[str, float] = field(default_factory=dict)
+    restored: bool = False
+
+    def __getitem__(self, key: str) -> float:
+        return self.log[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.log)
+
+    def __len__(self) -> int:
+        return len(self.log)
+
+    def __repr__(self) -> str:
+        return (
+            f"FitRecord(episode={self.episode}, k={self.k}, mean_alp={self.mean_alp!r}, "
+            f"criterion={self.criterion!r}, window={self.tasks.shape[0]}, "
+            f"restored={self.restored})"
+        )
 
     @property
     def has_mixture(self) -> bool:
@@ -101,6 +132,48 @@ class FitRecord:
             criterion=criterion, tasks=np.array(tasks, dtype=np.float64),
             alps=np.array(alps, dtype=np.float64), log=dict(log), **arrays, **extra,
         )  # fmt: skip
+
+    @classmethod
+    def from_log(cls, log: Mapping[str, float], dim: int, **extra: Any) -> FitRecord:
+        """A :attr:`restored` record of a fit-log row alone: no window, no mixture."""
+        return cls.from_teacher(log, np.zeros((0, dim)), np.zeros(0), None, restored=True, **extra)
+
+
+class FitLogRow(dict):  # type: ignore[type-arg]
+    """One row of a baseline's fit log (``fits_`` of Covar-GMM): a ``dict`` of floats whose keys
+    also read as attributes (``row.episode``, ``row.k``)."""
+
+    def __getattr__(self, name: str) -> float:
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(f"fit-log row has no field {name!r}") from None
+
+
+@dataclass(frozen=True, eq=False)
+class TaskHistory:
+    """The episodes a learning-progress teacher has seen, oldest first (``teacher.history()``).
+
+    Attributes
+    ----------
+    tasks: float64 ``(n, d)``: each episode's task in **task units** (the task space's own).
+    unit_tasks: float64 ``(n, d)``: the same tasks in the unit cube of the task space.
+    rewards: float64 ``(n,)``: each episode's reward as the teacher saw it: mapped onto [0, 1]
+        (clipped) when the teacher has a ``reward_range``, as given otherwise.
+    nn_rewards: float64 ``(n,)``: the reward (same units) of each episode's nearest earlier
+        episode, its own for the first six (their ALP is 0).
+    alps: float64 ``(n,)``: ``|rewards - nn_rewards|``, each episode's absolute learning progress
+        before any squashing (SPALP fits squashed ALPs; the fits' own are in ``fits_``).
+    """
+
+    tasks: np.ndarray
+    unit_tasks: np.ndarray
+    rewards: np.ndarray
+    nn_rewards: np.ndarray
+    alps: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rewards)
 
 
 #: What :meth:`~spalp.teachers.Teacher.add_fit_listener` takes: called with each new record.

@@ -128,7 +128,8 @@ class SPALP(ALPGMM):
     alpha_: the alpha in force (``inf`` while the squashing is off).
     regularized_: whether the squashing is on.
     last_alpha_: the last alpha solved (kept while the squashing is off; ``nan`` before any).
-    fits_: one record per fit: episode, k, mean ALP, criterion, alpha, regularised, mean reward.
+    fits_: one :class:`~spalp.teachers.FitRecord` per fit (its log: episode, k, mean ALP,
+        criterion, alpha, regularised, mean reward).
     """
 
     _param_names = (
@@ -230,6 +231,12 @@ class SPALP(ALPGMM):
             alpha=self.alpha_, regularized=float(self.regularized_), mean_reward=self._window_mean
         )
         return rec
+
+    def _restored_extras(self) -> list[dict[str, Any]]:
+        return [
+            {"alpha": f["alpha"], "regularized": f["regularized"] == 1.0, "reward_bound": bound}
+            for f, bound in zip(self.fits_, self.rungs(), strict=True)
+        ]
 
     def _record_extras(self) -> dict[str, Any]:
         return {
