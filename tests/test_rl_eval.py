@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 
 import numpy as np
@@ -11,7 +12,7 @@ pytestmark = pytest.mark.rl
 
 pytest.importorskip("gymnasium")
 
-from spalp import TaskSpace  # noqa: E402
+from spalp import TaskSpace, _progress  # noqa: E402
 from spalp.rl import eval_progress  # noqa: E402
 from spalp.rl.eval_logs import EvaluationLog, RateLog  # noqa: E402
 from spalp.rl.metrics import EvaluationResult, SuccessEvaluation  # noqa: E402
@@ -62,23 +63,33 @@ def test_mastery_result_and_row_say_the_same(tmp_path):
 
 
 # ---------------------------------------------------------------------- progress
-def test_evaluation_shows_progress_and_keeps_its_numbers(capsys, monkeypatch):
+def test_evaluation_shows_progress_and_keeps_its_numbers(capsys, caplog, monkeypatch):
     def run(**kw):
         make = lambda: EchoTaskEnv(SPACE, 1, 6)  # noqa: E731
         return evaluate_tasks(_zero, make, TASKS, threshold=5.0, seed=3, batch=2, **kw)
 
     quiet = run()
     assert capsys.readouterr().err == ""  # silent by default
+    monkeypatch.setattr(_progress, "_is_terminal", lambda stream: True)
     shown = run(progress=True, desc="evaluating probe")
     err = capsys.readouterr().err
-    assert "evaluating probe" in err and "3/3" in err  # the tqdm bar
+    assert "evaluating probe" in err and "3/3" in err  # the tqdm bar, on a terminal
     np.testing.assert_array_equal(shown.returns, quiet.returns)
-    # Without tqdm: a line when the evaluation starts and one when it ends.
-    monkeypatch.setattr(eval_progress, "progress_bar", lambda *a, **k: None)
-    run(progress=True, desc="evaluating probe")
-    assert capsys.readouterr().err.splitlines() == [
-        "evaluating probe: 3 tasks ...", "evaluating probe: 3/3 tasks done",
-    ]  # fmt: skip
+    # Without tqdm, or off a terminal (a log file): a log line when the evaluation starts and
+    # one when it ends, no tqdm redraws.
+    for patch in ("progress_bar", "_is_terminal"):
+        with monkeypatch.context() as m, caplog.at_level(logging.INFO, logger="spalp"):
+            if patch == "progress_bar":
+                m.setattr(eval_progress, "progress_bar", lambda *a, **k: None)
+            else:
+                m.setattr(_progress, "_is_terminal", lambda stream: False)
+            caplog.clear()
+            run(progress=True, desc="evaluating probe")
+        assert capsys.readouterr().err == ""
+        assert [r.getMessage() for r in caplog.records] == [
+            "evaluating probe: 3 tasks ...", "evaluating probe: 3/3 tasks done",
+        ]  # fmt: skip
+        assert {r.name for r in caplog.records} == {"spalp.rl.eval_progress"}
 
 
 def test_task_progress_counts_finished_episodes(monkeypatch):

@@ -30,6 +30,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
 from spalp._atomic import atomic_write_bytes
 from spalp._paths import check_not_link, safe_dir
+from spalp._progress import progress_bar
 from spalp.records import LATEST, FitLog, checkpoint_file, checkpoint_steps, write_json, write_npz
 from spalp.rl.checkpoints import env_states_array, latest_checkpoint, student_state
 from spalp.rl.evaluation import EvaluationLog, EvaluationResult, RateLog, SuccessEvaluation
@@ -353,7 +354,8 @@ class TestSetEvalCallback(EventCallback):
 
 
 class TrainingProgressCallback(BaseCallback):
-    """tqdm bar over env steps, with steps/s, the teacher's episode count and the last evaluation.
+    """Progress over env steps (a tqdm bar on a terminal, a log line per tenth elsewhere: see
+    :mod:`spalp._progress`), with steps/s, the teacher's episode count and the last evaluation.
 
     Parameters
     ----------
@@ -379,14 +381,15 @@ class TrainingProgressCallback(BaseCallback):
         self._shown = 0
 
     def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=self.total, initial=self.initial, unit="step", dynamic_ncols=True)
+        self.bar = progress_bar(
+            self.total, initial=self.initial, desc="training", unit="step", dynamic_ncols=True
+        )
         self._shown = self.initial
 
     def _on_step(self) -> bool:
         n = self.num_timesteps
-        self.bar.update(n - self._shown)
+        if self.bar is not None:
+            self.bar.update(n - self._shown)
         self._shown = n
         return True
 
@@ -396,7 +399,7 @@ class TrainingProgressCallback(BaseCallback):
             post["episodes"] = int(self.teacher.n_episodes_)
         if self.evaluation is not None and self.evaluation.last_result is not None:
             post["eval"] = self.evaluation.last_result.headline()
-        if post:
+        if post and self.bar is not None:
             self.bar.set_postfix(post, refresh=False)
 
     def _on_training_end(self) -> None:
