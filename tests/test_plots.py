@@ -263,7 +263,7 @@ def test_plot_dir_sweep(sweep: Path, tmp_path: Path) -> None:
     # The random teacher's run has no fit log: said, not silently left out.
     assert msgs == [
         "mixtures_d2-linear-notl_random_seed0.png skipped: d2-linear-notl | random | seed 0: "
-        "no fit log (the random teacher fits no mixture)"
+        "no fit log (the random teacher publishes no ALP mixture fits)"
     ]
 
 

@@ -173,7 +173,7 @@ def test_parent_folder_one_figure_per_kind(walker: Path, tmp_path: Path) -> None
     # The random teacher's (empty) fit log: skipped with a message.
     assert msgs == [
         "mixtures_stump-tracks_random_seed0.png skipped: stump-tracks | random | seed 0: no fit "
-        "log (the random teacher fits no mixture)"
+        "log (the random teacher publishes no ALP mixture fits)"
     ]
     assert read_fits(walker / "random-s0")["episode"].size == 0
 

@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from spalp._paths import safe_dir
-from spalp.plots._mpl import PathLike, colours, panel_grid, save, slug
+from spalp.plots._mpl import PathLike, panel_grid, save, slug
 from spalp.plots._runs import RunLike, as_records, by_env_and_teacher, first_seeds, teacher_order
+from spalp.plots._style import legend_names, teacher_styles
 from spalp.plots.curves import plot_curves
 from spalp.plots.fits import plot_alpha
 from spalp.records import RunRecord, find_runs, read_run
@@ -56,15 +57,15 @@ def plot_alp_scale(runs: Iterable[RunLike], out_png: PathLike) -> Path:
     groups = by_env_and_teacher(records)
     if not groups:
         raise ValueError("no run has a fit log (fits.csv) with ALP mixture fits")
-    order = teacher_order(records)
-    colour = dict(zip(order, colours(len(order)), strict=True))
+    styles = teacher_styles(teacher_order(records))
     fig, axes = panel_grid(len(groups), (5.2, 3.9))
     for ax, (env, by_teacher) in zip(axes, groups.items(), strict=True):
+        names = legend_names(by_teacher, styles)
         for teacher, group in by_teacher.items():
             ep, alp = _median_curve([fits[id(r)][1] for r in group])
             shown = alp > 0  # a log axis cannot show fits whose window held no progress yet
-            ax.plot(ep[shown], alp[shown], color=colour[teacher], lw=1.5,
-                    label=f"{teacher} (n={len(group)})")  # fmt: skip
+            ax.plot(ep[shown], alp[shown], color=styles[teacher].colour, lw=1.5,
+                    label=f"{names[teacher]} (n={len(group)})")  # fmt: skip
         ax.axhline(REG_COVAR_STD, color="0.3", ls="--", lw=1, label="sqrt(reg_covar) = 1e-3")
         ax.set_yscale("log")
         ax.set_title(env)

@@ -10,13 +10,16 @@ from typing import Any
 
 import numpy as np
 
-from spalp.plots._mpl import PathLike, colours, panel_grid, save
+from spalp.plots._mpl import PathLike, panel_grid, save
 from spalp.plots._runs import RunLike, as_records, by_env_and_teacher, teacher_order
+from spalp.plots._style import legend_names, teacher_styles
 
 __all__ = ["mean_se", "plot_curves", "plot_eval_curve"]
 
-#: Line styles of the evaluation columns of one teacher label (first: solid).
+#: Line styles and markers of the evaluation columns of one teacher label (first: solid, dots);
+#: the teacher's colour is the same for all its columns.
 _STYLES = ("-", "--", ":", "-.")
+_MARKERS = ("o", "s", "^", "D")
 
 
 def mean_se(
@@ -67,7 +70,8 @@ def plot_curves(runs: Iterable[RunLike], out_png: PathLike) -> Path:
 
     ``runs``: run directories or records (:meth:`~spalp.records.RunRecord.curve`: the toy's
     ``curve.csv``, an RL run's headline evaluation column). One panel per environment label (in a
-    grid of up to three columns), one line per teacher label, coloured alike in every panel.
+    grid of up to three columns), one line per teacher label, named and coloured by its variant
+    alike in every panel and figure (:mod:`spalp.plots._style`).
     Returns the PNG path; ``ValueError`` when no run has a curve row yet.
     """
     records = as_records(runs)
@@ -76,12 +80,13 @@ def plot_curves(runs: Iterable[RunLike], out_png: PathLike) -> Path:
     if not with_rows:
         raise ValueError("no run has curve rows yet (curve.csv or evaluation.csv)")
     groups = by_env_and_teacher(with_rows)
-    order = teacher_order(with_rows)
-    colour = dict(zip(order, colours(len(order)), strict=True))
+    styles = teacher_styles(teacher_order(with_rows))
     fig, axes = panel_grid(len(groups), (5.2, 3.9))
     for ax, (env, by_teacher) in zip(axes, groups.items(), strict=True):
+        names = legend_names(by_teacher, styles)
         for teacher, group in by_teacher.items():
-            _band(ax, [curves[id(r)][:2] for r in group], colour[teacher], teacher)
+            curve = [curves[id(r)][:2] for r in group]
+            _band(ax, curve, styles[teacher].colour, names[teacher])
         panel = [r for g in by_teacher.values() for r in g]
         x_names = sorted({curves[id(r)][2] for r in panel})
         toy = all(r.kind == "toy" for r in panel)
@@ -102,8 +107,9 @@ def plot_eval_curve(runs: Iterable[RunLike], out_png: PathLike) -> Path:
     """Test-set evaluations of RL runs over env steps: mean +- SE over seeds per teacher.
 
     One panel per environment label: % of the test tasks mastered (walker), or each success-rate
-    column (ball catching: ``catch_rate_target`` solid, ``catch_rate_uniform`` dashed), in
-    percent. Reads each run's ``evaluation.csv`` (:meth:`~spalp.records.RunRecord.evaluation`).
+    column (ball catching, point mass: the target set solid with filled dots, the uniform set
+    dashed with hollow squares), in percent; a teacher has one colour in every panel. Reads
+    each run's ``evaluation.csv`` (:meth:`~spalp.records.RunRecord.evaluation`).
     Returns the PNG path; ``ValueError`` when no run has an evaluation row yet.
     """
     records = as_records(runs)
@@ -116,11 +122,11 @@ def plot_eval_curve(runs: Iterable[RunLike], out_png: PathLike) -> Path:
     if not with_rows:
         raise ValueError("no run has evaluation.csv rows yet")
     groups = by_env_and_teacher(with_rows)
-    order = teacher_order(with_rows)
-    colour = dict(zip(order, colours(len(order)), strict=True))
+    styles = teacher_styles(teacher_order(with_rows))
     fig, axes = panel_grid(len(groups), (6.0, 4.3))
     for ax, (env, by_teacher) in zip(axes, groups.items(), strict=True):
         rates = False
+        names = legend_names(by_teacher, styles)
         for teacher, group in by_teacher.items():
             columns = _eval_columns(evals[id(group[0])])
             rates = rates or columns != ["percent_mastered"]
@@ -128,16 +134,11 @@ def plot_eval_curve(runs: Iterable[RunLike], out_png: PathLike) -> Path:
                 curves = [
                     (evals[id(r)]["step"], evals[id(r)][col]) for r in group if col in evals[id(r)]
                 ]
-                name = teacher if col == "percent_mastered" else f"{teacher}: {col}"
+                name = names[teacher] if col == "percent_mastered" else f"{names[teacher]}: {col}"
                 _band(
-                    ax,
-                    curves,
-                    colour[teacher],
-                    name,
-                    ls=_STYLES[j % len(_STYLES)],
-                    marker="o",
-                    ms=3,
-                )
+                    ax, curves, styles[teacher].colour, name, ls=_STYLES[j % len(_STYLES)],
+                    marker=_MARKERS[j % len(_MARKERS)], ms=3.5, mfc="white" if j else None,
+                )  # fmt: skip
         ylabel = "success rate (%)" if rates else "test tasks mastered (%)"
         _finish(ax, env, "environment steps", ylabel)
     fig.suptitle("Test-set evaluation: mean ± standard error over seeds (n = number of seeds)")

@@ -29,10 +29,10 @@ from spalp._paths import safe_dir
 from spalp.plots._mpl import PathLike, slug
 from spalp.plots._runs import first_seeds
 from spalp.plots.curves import plot_curves, plot_eval_curve
-from spalp.plots.fits import SPALP_COLUMNS, plot_alpha
+from spalp.plots.fits import SPALP_COLUMNS, _why_no_fit, plot_alpha
 from spalp.plots.mixtures import PAPER_MIXTURE_EPISODES, plot_mixtures
 from spalp.plots.tasks import MasteryTasks, plot_test_tasks
-from spalp.records import RunRecord, find_runs, read_run
+from spalp.records import RunRecord, find_runs, publishes_fits, read_run
 
 __all__ = ["plot_dir"]
 
@@ -161,11 +161,8 @@ def _teacher_figures(record: RunRecord, out_dir: Path, single: bool, skip: Skip)
     """``mixtures`` and (SPALP) ``alpha`` figures of one run, or the reason they are skipped."""
     stem = "" if single else "_" + slug(f"{record.env}_{record.teacher}_seed{record.seed}")
     fits = record.fits()
-    if fits is None or (not fits["episode"].size and record.teacher_name == "random"):
-        skip(
-            f"mixtures{stem}.png skipped: {record.title}: no fit log (the {record.teacher} "
-            "teacher fits no mixture)"
-        )
+    if fits is None or (not fits["episode"].size and not publishes_fits(record)):
+        skip(f"mixtures{stem}.png skipped: {record.title}: no fit log ({_why_no_fit(record)})")
         return []
     written: list[Path] = []
     episodes = None if _is_toy(record) else PAPER_MIXTURE_EPISODES

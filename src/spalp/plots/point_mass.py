@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from spalp.plots._mpl import PathLike, colours, pyplot, save
+from spalp.plots._mpl import PathLike, pyplot, save
+from spalp.plots._style import legend_names, teacher_styles
 from spalp.records import EVALUATION, find_runs, read_csv, read_run
 
 __all__ = ["plot_point_mass"]
@@ -36,14 +37,17 @@ def plot_point_mass(out: PathLike, png: PathLike | None = None) -> Path:
         raise ValueError(f"no finished point-mass run under {Path(out) / 'runs'}")
     plt = pyplot()
     fig, axes = plt.subplots(1, len(PANELS), figsize=(5 * len(PANELS), 3.8))
-    for colour, (teacher, runs) in zip(colours(len(curves)), sorted(curves.items()), strict=True):
+    styles = teacher_styles(sorted(curves))
+    names = legend_names(sorted(curves), styles)
+    for teacher, runs in sorted(curves.items()):
+        colour = styles[teacher].colour
         n = min(len(r["step"]) for r in runs)
         steps = runs[0]["step"][:n]
         for ax, (column, title) in zip(axes, PANELS, strict=True):
             values = np.stack([r[column][:n] for r in runs])
             mean = values.mean(axis=0)
             se = values.std(axis=0, ddof=1) / np.sqrt(len(runs)) if len(runs) > 1 else 0 * mean
-            ax.plot(steps / 1000, mean, color=colour, label=f"{teacher} ({len(runs)})")
+            ax.plot(steps / 1000, mean, color=colour, label=f"{names[teacher]} ({len(runs)})")
             ax.fill_between(steps / 1000, mean - se, mean + se, color=colour, alpha=0.2)
             ax.set_title(title)
             ax.set_xlabel("env steps (thousands)")

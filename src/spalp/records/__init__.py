@@ -45,7 +45,7 @@ from spalp.records.files import (
     write_npz,
 )
 from spalp.records.fits import FitLog, Mixtures, MixtureSnapshot, read_fits, read_mixtures
-from spalp.records.labels import parse_teacher_label, teacher_label
+from spalp.records.labels import label_variant, parse_teacher_label, teacher_label
 from spalp.records.runs import (
     RunRecord,
     evaluation_metrics,
@@ -88,6 +88,7 @@ __all__ = [
     "find_runs",
     "headline_column",
     "is_run_dir",
+    "label_variant",
     "parse_teacher_label",
     "publishes_fits",
     "read_csv",

@@ -11,7 +11,7 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["parse_teacher_label", "teacher_label"]
+__all__ = ["label_variant", "parse_teacher_label", "teacher_label"]
 
 _SPALP = re.compile(r"spalp\(rb=(?P<rb>[^()]+)\)")
 
@@ -33,3 +33,19 @@ def parse_teacher_label(label: str) -> tuple[str, float | None]:
     if match is None:
         return label, None
     return "spalp", float(match["rb"])
+
+
+def label_variant(label: str) -> str:
+    """The variant a label names, without the options a sweep or a protocol appended to it:
+    ``"alp-gmm-alp_scalenone-max_historyNone"`` -> ``"alp-gmm"``,
+    ``"spalp-scaled-max_history2000-reward_bound-0.2"`` -> ``"spalp-scaled"``; a label
+    with no ``-<option><value>`` suffix (``"spalp(rb=-0.4)"``, ``"random"``) is its own variant.
+
+    The options are the constructor parameters of the registered teachers.
+    """
+    from spalp.teachers import available, get_class
+
+    names = {p for t in available() for p in get_class(t)._param_names}
+    cut = [i for i in range(1, len(label)) if label[i - 1] == "-" and label.startswith(
+        tuple(names), i)]  # fmt: skip
+    return label[: cut[0] - 1] if cut else label
