@@ -443,7 +443,10 @@ def _add_results_parser(sub: argparse._SubParsersAction) -> None:
         "dir", help="a sweep or toy output folder, a spalp train directory, or a folder of them"
     )
     res.add_argument(
-        "--metric", nargs="+", help="metric column(s) (default final_mastered, else all)"
+        "--metric", nargs="+",
+        help="metric column(s) (default: each run kind's headline metrics: final_mastered for "
+        "toy and stump-tracks, the catch rates for ball-catching, the target set's success rate "
+        "and discounted return for point-mass; else all)",
     )
     res.add_argument(
         "--by", nargs="+", help="grouping columns (default: kind env teacher), e.g. env.growth"

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from spalp.experiments.stats import quiet_precision_loss
 from spalp.records import (
     CURVE,
     EVALUATION,
@@ -54,6 +55,7 @@ from spalp.schema import Field, check_value
 
 __all__ = [
     "DEFAULT_BY",
+    "HEADLINE_BY_KIND",
     "HEADLINE_METRICS",
     "aggregate_results",
     "aggregate_rows",
@@ -73,6 +75,14 @@ __all__ = [
 DEFAULT_BY = ("kind", "env", "teacher")
 #: Metrics shown by default, where the runs have them: % mastered (toy, walker), catch rates.
 HEADLINE_METRICS = ("final_mastered", "final_catch_rate_target", "final_catch_rate_uniform")
+#: The headline metrics of each run kind (a run kind not named here: :data:`HEADLINE_METRICS`):
+#: the point mass is judged by its target set's success rate and discounted return.
+HEADLINE_BY_KIND: dict[str, tuple[str, ...]] = {
+    "toy": ("final_mastered",),
+    "stump-tracks": ("final_mastered",),
+    "ball-catching": ("final_catch_rate_target", "final_catch_rate_uniform"),
+    "point-mass": ("final_success_rate_target", "final_mean_discounted_return_target"),
+}
 #: Summary keys that are bookkeeping, not metrics.
 _NOT_METRICS = {"episodes", "seed", "kind", "teacher", "labels", "format_version"}
 _CONFIG = {"run", "status", "kind", "env", "teacher", "teacher_name", "seed", "length", "error"}
@@ -234,9 +244,13 @@ def metric_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
 
 
 def headline_metrics(rows: Sequence[dict[str, Any]]) -> list[str]:
-    """The metrics a table shows by default: the headline ones present, else all."""
+    """The metrics a table shows by default: the headline metrics of each run kind among the
+    finished rows (:data:`HEADLINE_BY_KIND`, in order of first appearance) that the runs have,
+    else every metric."""
     available = metric_columns(rows)
-    return [m for m in HEADLINE_METRICS if m in available] or available
+    kinds = dict.fromkeys(str(r.get("kind")) for r in rows if r.get("status") == "ok")
+    wanted = [m for k in kinds for m in HEADLINE_BY_KIND.get(k, HEADLINE_METRICS)]
+    return [m for m in dict.fromkeys(wanted) if m in available] or available
 
 
 # ------------------------------------------------------------------------------ aggregation
@@ -247,7 +261,7 @@ def interval(values: Sequence[float]) -> tuple[float, float, float, float]:
     v = np.asarray([x for x in values if not math.isnan(x)], dtype=np.float64)
     if v.size == 0:
         return (math.nan,) * 4
-    with np.errstate(over="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"), quiet_precision_loss():
         mean = float(v.mean())
         se = float(stats.sem(v)) if v.size > 1 else math.nan
         if np.isfinite(v).all() and not math.isfinite(mean if v.size < 2 else mean + se):

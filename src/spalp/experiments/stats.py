@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +37,7 @@ __all__ = [
     "holm",
     "max_group_p",
     "permutation_p",
+    "quiet_precision_loss",
     "share_at",
 ]
 
@@ -77,6 +80,13 @@ def _interval(
         d = float(a.mean() - b.mean())
         return d, d
     def run(method: str) -> tuple[float, float]:
+        # Where BCa is undefined (degenerate resamples) scipy warns and returns NaN: the
+        # percentile fallback below handles it, and the warnings would land in a table.
+        with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+            return _bootstrap(method)
+
+    def _bootstrap(method: str) -> tuple[float, float]:
         res = stats.bootstrap(
             (a, b), lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
             confidence_level=confidence, n_resamples=n_resamples, method=method,
@@ -99,6 +109,16 @@ def _groups(a: Sequence[float], b: Sequence[float], what: str) -> tuple[np.ndarr
     return x, y
 
 
+@contextmanager
+def quiet_precision_loss() -> Iterator[None]:
+    """Silence scipy's "Precision loss occurred in moment calculation" ``RuntimeWarning``:
+    per-seed results that are nearly identical (most seeds at 100 % mastered) are an answer
+    here, not a fault, and the warning would land in the middle of a printed table."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Precision loss occurred", RuntimeWarning)
+        yield
+
+
 def compare(
     a: Sequence[float],
     b: Sequence[float],
@@ -114,13 +134,15 @@ def compare(
     x, y = _groups(a, b, "compare")
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    low, high = _interval(x, y, confidence, n_resamples, seed)
+    with quiet_precision_loss():
+        low, high = _interval(x, y, confidence, n_resamples, seed)
     p = math.nan
     if x.size >= 2 and y.size >= 2:
         if np.ptp(x) == 0 and np.ptp(y) == 0:
             p = 1.0 if x[0] == y[0] else 0.0
         else:
-            p = float(stats.ttest_ind(x, y, equal_var=False).pvalue)
+            with quiet_precision_loss():
+                p = float(stats.ttest_ind(x, y, equal_var=False).pvalue)
     d = float(x.mean() - y.mean())
     return Comparison(int(x.size), int(y.size), d, low, high, p, p)
 

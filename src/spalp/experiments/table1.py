@@ -24,6 +24,7 @@ from spalp.experiments.config import (
     check_table,
 )
 from spalp.experiments.runs import RunSpec
+from spalp.experiments.stats import quiet_precision_loss
 from spalp.records import parse_teacher_label, teacher_label
 
 __all__ = [
@@ -189,7 +190,8 @@ def _welch(a: Sequence[float], b: Sequence[float]) -> str:
         return "n/a (n < 2)"
     if np.std(a) == 0 and np.std(b) == 0:
         return "n/a (no variance)" if np.mean(a) == np.mean(b) else "n/a (no variance, differ)"
-    res = ttest_ind(a, b, equal_var=False)
+    with quiet_precision_loss():  # nearly identical seeds (all near 100 %): an answer, not a fault
+        res = ttest_ind(a, b, equal_var=False)
     return f"t = {res.statistic:+.2f}, p = {res.pvalue:.3f}"
 
 
@@ -213,6 +215,14 @@ def table1_markdown(
     lines = ["# Table 1: % mastered hypercubes (toy environment)", ""]
     if command:
         lines += ["Produced by:", "", "```", command, "```", ""]
+    paper_length = int(TABLE1_DEFAULTS["episodes"])
+    if episodes and episodes != [paper_length]:
+        lines += [
+            f"**Note: these runs are {' / '.join(f'{e:,}' for e in episodes)} episodes long, the "
+            f"paper's {paper_length:,}** (a `--quick` run, or `--episodes`): fewer episodes "
+            "mean fewer cubes mastered, so the `ours` column is not comparable with `paper`.",
+            "",
+        ]
     lines += [
         f"Seeds: {seeds}; episodes per run: {episodes}. Mean ± standard error over seeds. "
         "`spalp (best r_b)` picks, per configuration, the r_b with the highest mean, as the paper "
