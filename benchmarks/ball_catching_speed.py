@@ -159,8 +159,11 @@ def main() -> None:
         "--sac", type=int, default=0, metavar="STEPS",
         help="also time SAC training (profile defaults) for STEPS steps after the warm-up",
     )
+    from spalp.teachers import available
+
     parser.add_argument(
-        "--teacher", default="random", help="teacher of the --sac run (random, alp-gmm, spalp)"
+        "--teacher", default="random",
+        help=f"teacher of the --sac run ({', '.join(available())})",
     )
     parser.add_argument("--device", default="cpu", help="torch device of the --sac run")
     parser.add_argument("--n-envs", type=int, default=1, help="env workers of the --sac run")

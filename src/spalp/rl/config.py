@@ -104,7 +104,7 @@ ALGOS = ("sac", "ppo")
 VEC_ENV_KINDS = ("dummy", "subproc")
 
 #: SAC settings: the closest SB3 equivalents of the ALP-GMM paper's Spinning Up SAC
-#: (shared/reference/stump-tracks.md).
+#: (Portelas et al., CoRL 2019; their code, flowersteam/teachDeepRL).
 SAC_DEFAULTS: dict[str, Any] = {
     "learning_rate": 1e-3,
     "buffer_size": 2_000_000,
@@ -120,7 +120,7 @@ SAC_DEFAULTS: dict[str, Any] = {
     "device": "auto",
 }
 
-#: PPO settings: SB3 equivalents of SPDL's point-mass PPO2 (shared/reference/point-mass-spdl.md):
+#: PPO settings: SB3 equivalents of SPDL's point-mass PPO2 (Klink et al.'s psclklnk/spdl):
 #: 2048 steps per iteration, 8 epochs of 32 minibatches (64 transitions), GAE lambda 0.99,
 #: gamma 0.95, value-function coefficient 1, no value clipping, no entropy bonus, no
 #: gradient-norm clipping, [64, 64] tanh networks; learning rate and clip range are the old

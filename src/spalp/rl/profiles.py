@@ -198,7 +198,7 @@ register_profile(
         sac={},  # the SAC defaults are the walker's reference settings
         # The SPALP paper's walker runs use r_b = -0.1 (its best bound there).
         teacher_options={"spalp": {"reward_bound": -0.1}},
-        source="ALP-GMM paper's walker protocol (shared/reference/stump-tracks.md)",
+        source="ALP-GMM paper's walker protocol (Portelas et al. 2019, flowersteam/teachDeepRL)",
     )
 )
 
@@ -215,7 +215,7 @@ register_profile(
             [0.125 * pi, 0.6, 0.75], [0.5 * pi, 1.1, 4.0], names=("phi", "r", "d")
         ),
         reward_range=BALL_CATCHING_RETURN_RANGE,
-        # The original's SAC settings (shared/reference/ball-catching.md); the rest
+        # The original's SAC settings (Klink et al.'s psclklnk/spdl); the rest
         # (tau 0.005, device) are SAC_DEFAULTS'.
         sac={
             "learning_rate": 3e-4,
@@ -236,7 +236,7 @@ register_profile(
             "alp-gmm": {"fit_rate": 200},
             "spalp": {"fit_rate": 200, "reward_bound": -0.1},
         },
-        source="Klink et al.'s ball catching (shared/reference/ball-catching.md), SPALP paper 3.3",
+        source="Klink et al.'s ball catching (NeurIPS 2020, psclklnk/spdl), SPALP paper 3.3",
         metric="success",
         test_sets={
             "target": "ball_catching_target_test_set.json",
@@ -300,7 +300,7 @@ register_profile(
             "spalp": {**_POINT_MASS_ALP, "reward_bound": -0.1},
             "spdl": _POINT_MASS_SPDL,
         },
-        source="Klink et al.'s contextual point mass (shared/reference/point-mass-spdl.md)",
+        source="Klink et al.'s contextual point mass (NeurIPS 2020, psclklnk/spdl)",
         metric="success",
         test_sets={
             "target": "point_mass_target_test_set.json",
