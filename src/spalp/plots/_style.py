@@ -58,7 +58,7 @@ def teacher_style(label: str) -> Style:
         rb = float(bound["rb"])
         from spalp.plots._mpl import pyplot
 
-        shade = pyplot().get_cmap("YlOrRd")(0.3 + 0.7 * min(abs(rb), 1.0))
+        shade = pyplot().get_cmap("YlOrRd")(0.45 + 0.55 * min(abs(rb), 1.0))
         return Style(f"SPALP (r_b = {rb:g})", shade, variant)
     return Style(variant, SPARE[zlib.crc32(variant.encode()) % len(SPARE)], variant)
 
