@@ -4,6 +4,7 @@ of a live teacher or of its state file."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,3 +127,25 @@ def test_figures_say_why_a_teacher_without_fits_has_none(name, tmp_path):
     for figure in (plot_task_density, plot_mixtures):
         with pytest.raises(ValueError, match=f"the {name} teacher publishes no ALP mixture fits"):
             figure(teacher, tmp_path / "x.png")
+
+
+def test_spalp_plot_takes_a_state_file(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from spalp.cli import main
+
+    teacher = _run("spalp", fit_rate=50, reward_range=(0.0, 1.0), reward_bound=-0.3)
+    state = teacher.save(tmp_path / "teacher.npz")
+    assert main(["plot", str(state)]) == 0
+    written = capsys.readouterr().out.split()
+    assert [Path(p).name for p in written] == [
+        "teacher_density.png", "teacher_mixtures.png", "teacher_alpha.png"
+    ]
+    for p in written:
+        assert_png(Path(p))
+    random = _run("random", episodes=10).save(tmp_path / "random.npz")
+    assert main(["plot", str(random), "--out", str(tmp_path / "r")]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and "publishes no ALP mixture fits" in captured.err
+    (tmp_path / "junk.npz").write_bytes(b"not a state")
+    assert main(["plot", str(tmp_path / "junk.npz")]) == 2
+    assert "spalp plot: error:" in capsys.readouterr().err

@@ -41,13 +41,15 @@ def add_plot_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="write PNG figures of a run, a sweep or a folder of training runs",
         description="Write PNG figures of the runs at or below a path: curves.png (toy % "
         "mastered), eval_curve.png (RL test-set evaluations), and per teacher label "
-        "mixtures_*.png and (SPALP) alpha_*.png; prints the paths written and says on stderr "
+        "mixtures_*.png and (SPALP) alpha_*.png; of a teacher state file (.npz), its sampling "
+        "density, mixtures and (SPALP) alpha; prints the paths written and says on stderr "
         "why any figure was skipped.",
     )
     p.add_argument(
         "path",
         metavar="RUN_OR_SWEEP_DIR",
-        help="a run directory, a sweep directory or a folder with runs below it",
+        help="a run directory, a sweep directory, a folder with runs below it, or a teacher "
+        "state file (teacher.save, a run's teacher.npz or checkpoint)",
     )
     p.add_argument(
         "--out",

@@ -29,10 +29,11 @@ from spalp._paths import safe_dir
 from spalp.plots._mpl import PathLike, slug
 from spalp.plots._runs import first_seeds
 from spalp.plots.curves import plot_curves, plot_eval_curve
+from spalp.plots.density import plot_task_density
 from spalp.plots.fits import SPALP_COLUMNS, _why_no_fit, plot_alpha
 from spalp.plots.mixtures import PAPER_MIXTURE_EPISODES, plot_mixtures
 from spalp.plots.tasks import MasteryTasks, plot_test_tasks
-from spalp.records import RunRecord, find_runs, publishes_fits, read_run
+from spalp.records import RunRecord, find_runs, publishes_fits, read_run, read_teacher
 
 __all__ = ["plot_dir"]
 
@@ -49,7 +50,9 @@ def plot_dir(
     """Write every figure that applies to the runs at or below ``path``; the PNG paths written.
 
     ``path``: a run directory (toy, sweep or ``spalp train`` run), a sweep directory or any
-    folder with runs below it. ``out``: where to write (default ``<path>/figures``).
+    folder with runs below it, or a teacher's state file (``teacher.save``; its figures:
+    ``<stem>_density.png``, ``<stem>_mixtures.png``, SPALP's ``<stem>_alpha.png``). ``out``:
+    where to write (default ``<path>/figures``; for a state file, beside it in ``figures/``).
     ``on_skip(message)`` hears about each figure or run skipped (default: a ``UserWarning``).
     ``test_tasks``: run kind (``"stump-tracks"``) -> its test tasks, for ``test_tasks.png`` (the
     run records do not hold their coordinates). ``ValueError`` if ``path`` does not exist or
@@ -58,8 +61,12 @@ def plot_dir(
     p = Path(path)
     if not p.exists():
         raise ValueError(f"{p} does not exist")
-    out_dir = Path(out) if out is not None else safe_dir(p, p / "figures", create=False)
     skip = on_skip or _warn
+    if p.is_file():  # a teacher's state file
+        out_dir = Path(out) if out is not None else safe_dir(p.parent, p.parent / "figures",
+                                                             create=False)  # fmt: skip
+        return _state_figures(p, out_dir, skip)
+    out_dir = Path(out) if out is not None else safe_dir(p, p / "figures", create=False)
     records = _read_all(p, skip)
     toy = [r for r in records if _is_toy(r)]
     rl = [r for r in records if not _is_toy(r)]
@@ -72,6 +79,18 @@ def plot_dir(
     single = len(records) == 1 and records[0].path == p
     for record in first_seeds(detail):
         written += _teacher_figures(record, out_dir, single, skip)
+    return written
+
+
+def _state_figures(path: Path, out_dir: Path, skip: Skip) -> list[Path]:
+    """The figures of one teacher state file (read once): density, mixtures and (SPALP) alpha."""
+    record = read_teacher(path)
+    stem = slug(path.stem)
+    written: list[Path] = []
+    for name, draw in (("density", plot_task_density), ("mixtures", plot_mixtures),
+                       ("alpha", plot_alpha)):  # fmt: skip
+        png = out_dir / f"{stem}_{name}.png"
+        _try(written, skip, png.name, lambda draw=draw, png=png: draw(record, png))
     return written
 
 
