@@ -31,7 +31,9 @@ def write_csv(path: Path, header: list[str], rows: list[list[object]]) -> None:
 
 
 def rl_cli(*argv: str) -> int:
-    """Run ``spalp train`` / ``spalp evaluate`` through their own parsers; the exit code."""
+    """Run ``spalp train`` / ``spalp evaluate`` through their own parsers, with the library's
+    log on stderr as under ``spalp``; the exit code."""
+    from spalp.cli import _library_log_on_stderr
     from spalp.rl.cli import add_evaluate_parser, add_train_parser
 
     parser = argparse.ArgumentParser(prog="spalp")
@@ -42,7 +44,8 @@ def rl_cli(*argv: str) -> int:
         args = parser.parse_args(list(argv))
     except SystemExit as exc:  # a bad flag: argparse printed why, as under `spalp`
         return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
-    return args.func(args)
+    with _library_log_on_stderr():
+        return args.func(args)
 
 
 #: A training config small enough for tests (tiny networks, short episodes, two test tasks).
