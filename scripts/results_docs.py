@@ -216,6 +216,22 @@ def point_mass_jax() -> str:
     return report(read_data(DATA / "point_mass_jax.csv"))
 
 
+def point_mass_jax_rerun() -> str:
+    """docs/results/point_mass.md's replication (the plan's addendum): the same tables, seeds
+    1020-1039, the runner with its 64-task queue."""
+    from spalp.experiments.point_mass_report import report
+
+    return report(read_data(DATA / "point_mass_jax_rerun.csv"))
+
+
+def point_mass_replication() -> str:
+    """The plan's primary pairs in the first run set and in the replication, side by side."""
+    from spalp.experiments.point_mass_report import replication
+
+    return replication(read_data(DATA / "point_mass_jax.csv"),
+                       read_data(DATA / "point_mass_jax_rerun.csv"))  # fmt: skip
+
+
 def point_mass_equivalence_figure() -> list[Path]:
     """docs/results/point_mass/validation.png: the uniform and target returns of the three
     validation students over env steps, mean ± SE over their 10 seeds."""
@@ -279,6 +295,8 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "walker": ("README.md", walker),
     "ball": ("README.md", ball),
     "point_mass_jax": ("point_mass.md", point_mass_jax),
+    "point_mass_replication": ("point_mass.md", point_mass_replication),
+    "point_mass_jax_rerun": ("point_mass.md", point_mass_jax_rerun),
     "point_mass_equivalence": ("point_mass.md", point_mass_equivalence),
 }
 
