@@ -1,5 +1,6 @@
 """Curriculum teachers: :class:`RandomTeacher`, :class:`ALPGMM`, :class:`SPALP`, and the
-baselines :class:`RIAC`, :class:`CovarGMM` and :class:`SPDL` (SPDL / SPDL2, Klink et al.).
+baselines :class:`RIAC`, :class:`CovarGMM`, :class:`SPDL` (SPDL / SPDL2, Klink et al.) and
+:class:`ADR` (automatic domain randomization).
 
 >>> from spalp import TaskSpace
 >>> from spalp.teachers import make
@@ -10,6 +11,7 @@ baselines :class:`RIAC`, :class:`CovarGMM` and :class:`SPDL` (SPDL / SPDL2, Klin
 
 import os
 
+from spalp.teachers.adr import ADR
 from spalp.teachers.alp_gmm import ALPGMM
 from spalp.teachers.base import STATE_FORMAT_VERSION, Teacher, TeacherStateError
 from spalp.teachers.covar_gmm import CovarGMM
@@ -21,6 +23,7 @@ from spalp.teachers.spalp import SPALP, solve_alpha, squash
 from spalp.teachers.spdl import SPDL
 
 __all__ = [
+    "ADR",
     "ALPGMM",
     "RIAC",
     "SPALP",
