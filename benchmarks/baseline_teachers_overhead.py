@@ -1,4 +1,4 @@
-"""Overhead of the baseline teachers RIAC, Covar-GMM and SPDL (ALP-GMM alongside for scale).
+"""Overhead of the baseline teachers RIAC, Covar-GMM, SPDL and ADR (ALP-GMM alongside for scale).
 
 Prints (no asserts), per teacher with its default (original) hyperparameters on a 2-D task space:
 
@@ -12,6 +12,9 @@ Prints (no asserts), per teacher with its default (original) hyperparameters on 
 - SPDL: milliseconds per update (one trust-constr solve every 20 episodes from episode 120,
   the 6th iteration counted from 0 as the reference does), median over the run, for the runs
   of :data:`SPDL_RUNS`;
+- ADR: no special episodes (every update appends to at most two queues per dimension and may
+  move a bound), with thresholds these rewards reach (:data:`ADR_OPTIONS`), the box's share of
+  the space at the end;
 - the size of the state file saved at the end of the run.
 
 Usage::
@@ -19,6 +22,7 @@ Usage::
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/baseline_teachers_overhead.py
     .venv/bin/python benchmarks/baseline_teachers_overhead.py --episodes 5000 --spdl-episodes 2000
     .venv/bin/python benchmarks/baseline_teachers_overhead.py --only-spdl
+    .venv/bin/python benchmarks/baseline_teachers_overhead.py --only-adr
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ import numpy as np
 import spalp.teachers.alp_gmm as alp_module
 import spalp.teachers.covar_gmm as covar_module
 from spalp import TaskSpace
-from spalp.teachers import RIAC, SPDL, Teacher, make
+from spalp.teachers import ADR, RIAC, SPDL, Teacher, make
 
 
 def reward_of(task: np.ndarray, episode: int, noise: float) -> float:
@@ -116,6 +120,18 @@ def bench_spdl(episodes: int, seed: int, **options: Any) -> tuple[dict[str, floa
     return out, teacher
 
 
+#: ADR on rewards in [0, 1]: the box starts at the corner where the reward rises, grows where a
+#: bound's queue averages 0.3 and shrinks where it averages 0.02 or less (the defaults, 180 and
+#: 0, are Stump Tracks returns: these rewards would never move a bound).
+ADR_OPTIONS = {"init_task": [0.75, 0.75], "max_reward_thr": 0.3, "min_reward_thr": 0.02}
+
+
+def bench_adr(episodes: int, seed: int) -> tuple[dict[str, float], ADR]:
+    teacher = make("adr", TaskSpace.unit(2), seed=seed, **ADR_OPTIONS)
+    out = run(teacher, episodes, Stopwatch(lambda: None), seed)  # nothing special to leave out
+    return out, teacher
+
+
 def bench_mixture_teacher(name: str, module: Any, episodes: int, seed: int,
                           backend: str) -> dict[str, float]:  # fmt: skip
     teacher = make(name, TaskSpace.unit(2), seed=seed, gmm_backend=backend)
@@ -164,6 +180,7 @@ def main() -> None:
         help="episodes of the SPDL runs (an update is a constrained solve)",
     )
     parser.add_argument("--only-spdl", action="store_true", help="run the SPDL rows only")
+    parser.add_argument("--only-adr", action="store_true", help="run the ADR row only")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     print(
@@ -171,12 +188,17 @@ def main() -> None:
         f"{os.cpu_count()} CPUs; {args.episodes} episodes ({args.spdl_episodes} for SPDL), "
         "2-D task space, default options\n"
     )
-    rows, teacher = ([], None) if args.only_spdl else other_rows(args)
+    only = args.only_spdl or args.only_adr
+    rows, teacher = ([], None) if only else other_rows(args)
     spdl_teachers = []
-    for label, options in SPDL_RUNS:
+    for label, options in () if args.only_adr else SPDL_RUNS:
         result, spdl = bench_spdl(args.spdl_episodes, args.seed, **options)
         rows.append((label, "-", result, "update"))
         spdl_teachers.append((label, spdl))
+    adr = None
+    if not args.only_spdl:
+        result, adr = bench_adr(args.episodes, args.seed)
+        rows.append(("adr", "-", result, "special episode"))
     print(
         "| teacher | GMM backend | us/episode (median, no split/fit/update) "
         "| us/episode (amortised) "
@@ -194,6 +216,13 @@ def main() -> None:
         print(
             f"riac after {args.episodes} episodes: {metrics['n_regions']:.0f} regions "
             f"({metrics['n_leaves']:.0f} leaves), {metrics['n_failed_splits']:.0f} failed splits"
+        )
+    if adr is not None:
+        m = adr.metrics()
+        print(
+            f"adr after {args.episodes} episodes: {m['n_decisions']:.0f} decisions "
+            f"({m['n_expansions']:.0f} outwards, {m['n_contractions']:.0f} inwards), the box "
+            f"spans {100 * m['mean_width_fraction']:.0f} % of each range on average"
         )
     for label, spdl in spdl_teachers:
         m = spdl.metrics()

@@ -193,6 +193,6 @@ def _alpha_panel(ax: Any, ep: np.ndarray, alpha: np.ndarray, on: np.ndarray, end
 
 def _why_no_fit(record: RunRecord) -> str:
     """Why a run's fit log is empty: a teacher that never fits, or one still in its bootstrap."""
-    if record.teacher_name in ("random", "riac", "covar-gmm"):
+    if record.teacher_name in ("random", "riac", "covar-gmm", "adr"):
         return f"the {record.teacher_name} teacher publishes no ALP mixture fits"
     return "the teacher is still in its bootstrap"

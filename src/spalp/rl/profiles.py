@@ -271,6 +271,15 @@ _POINT_MASS_SPDL = {
 }
 #: The reference's ALP-GMM settings for PPO on the 3-D point mass.
 _POINT_MASS_ALP = {"random_ratio": 0.3, "fit_rate": 100, "max_history": 500}
+#: ADR (no reference run on the point mass): its box starts at SPDL's initial mean (a 4.25 m gate
+#: in the middle, easy), and grows by 1/30 of each range (the default) where at least half of a
+#: bound's last 10 episodes succeed, shrinking where none does. Chosen here, not tuned.
+_POINT_MASS_ADR = {
+    "init_task": [0.0, 4.25, 2.0],
+    "performance": "success",
+    "max_reward_thr": 0.5,
+    "min_reward_thr": 0.0,
+}
 
 register_profile(
     TrainingProfile(
@@ -299,6 +308,7 @@ register_profile(
             # value (walker and ball catching), never tuned here.
             "spalp": {**_POINT_MASS_ALP, "reward_bound": -0.1},
             "spdl": _POINT_MASS_SPDL,
+            "adr": _POINT_MASS_ADR,
         },
         source="Klink et al.'s contextual point mass (shared/reference/point-mass-spdl.md)",
         metric="success",
