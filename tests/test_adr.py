@@ -345,3 +345,42 @@ def test_fuzzed_state_files_load_consistently_or_raise(tmp_path: Path) -> None:
             teacher.update(task, reward_of(task))
             twin.update(task, reward_of(task))
     assert 0 < loaded < 300
+
+
+def test_the_point_mass_profile_options_grow_the_box_on_successes() -> None:
+    from spalp.rl.profiles import get_profile
+
+    profile = get_profile("point-mass")
+    options = profile.teacher_options["adr"]
+    t = make("adr", profile.task_space, seed=0, **options)
+    assert t.performance == "success" and t.low_.tolist() == [0.0, 4.25, 2.0]
+    for _ in range(400):
+        task = t.sample()
+        t.update(task, 0.0, success=bool(task[1] > 2.0))  # wide gates succeed
+    assert t.n_expansions_ > 0
+    assert (t.low_ <= [0.0, 4.25, 2.0]).all() and t.low_[1] >= 2.0 - t._step[1]
+    with pytest.raises(ValueError, match="success"):
+        t.update(t.sample(), 1.0)
+
+
+@pytest.mark.parametrize("space", [TaskSpace([1e9], [1e9 + 10.0]), TaskSpace([-1e-3], [1e-3]),
+                                   TaskSpace([0.1], [0.7])])  # fmt: skip
+def test_bound_tasks_count_as_on_the_bound_after_the_unit_round_trip(space: TaskSpace) -> None:
+    """Tasks reach ``update`` through ``to_unit`` / ``from_unit`` (and env echoes up to 1e-8
+    off): a task drawn on a bound still feeds that bound's queue, an interior one does not."""
+    width = float(space.high[0] - space.low[0])
+    t = ADR(space, init_task=[float(space.low[0]) + width / 3], step_size=width / 7,
+            queue_len=1, boundary_sampling_p=1.0, seed=0)  # fmt: skip
+    t.update(t.sample(), 200.0)  # the point box: both bounds move out
+    for _ in range(30):
+        task = t.sample()
+        side = "low" if task[0] == t.low_[0] else "high"
+        before = (t.n_decisions_, t.low_.copy(), t.high_.copy())
+        t.update(task, 50.0)  # between the thresholds: a decision, nothing moves
+        assert t.n_decisions_ == before[0] + 1, side
+        echo = task + (1e-9 if side == "low" else -1e-9) * (width >= 1.0)
+        t.update(np.clip(echo, space.low, space.high), 50.0)
+        assert t.n_decisions_ == before[0] + 2, side
+    interior = (t.low_ + t.high_) / 2
+    t.update(interior, 50.0)
+    assert t.n_decisions_ == 62

@@ -18,9 +18,10 @@ space with the teacher's generator) and grows where the learner does well at its
   the bound stays. Per dimension the lower bound's queue comes first, so the upper bound's
   inward move stops at the lower bound as just updated.
 
-A coordinate counts as on a bound when it lies within :data:`ON_BOUND_TOL` of the dimension's
-range from it (the reference compares floats for equality; tasks here pass through the unit
-cube and environment echoes). Deviations from the reference are listed in ``docs/baselines.md``.
+A coordinate counts as on a bound when it lies within :data:`ON_BOUND_TOL` of it (times the
+dimension's range where that is wider than 1; the reference compares floats for equality, tasks
+here pass through the unit cube and environment echoes). Deviations from the reference are
+listed in ``docs/baselines.md``.
 
 Read top to bottom: :meth:`ADR.sample`, :meth:`ADR._update`, :meth:`ADR._decide`.
 """
@@ -44,7 +45,8 @@ from spalp.teachers.registry import register
 
 __all__ = ["ADR", "ON_BOUND_TOL", "PERFORMANCES", "STEP_RATIO"]
 
-#: Distance (as a fraction of the dimension's range) within which a coordinate is on a bound.
+#: Distance within which a coordinate is on a bound: task units, or a fraction of the dimension's
+#: range where the range is wider than 1 (at least four float spacings of the bounds' magnitude).
 ON_BOUND_TOL = 1e-8
 #: The default step: 1/30 of each dimension's range (the reference's 0.1 on a 3 m stump height).
 STEP_RATIO = 1 / 30
@@ -122,7 +124,10 @@ class ADR(Teacher):
             self._step = width * STEP_RATIO
         else:
             self._step = np.broadcast_to(np.array(self.step_size), (task_space.dim,)).copy()
-        self._tol = width * ON_BOUND_TOL
+        # On a bound: within ON_BOUND_TOL of it (of the range where that is wider than 1), and
+        # never closer than a few float spacings (the round-off of the unit-cube round trip).
+        spacing = np.spacing(np.maximum(np.abs(task_space.low), np.abs(task_space.high)))
+        self._tol = np.maximum(ON_BOUND_TOL * np.maximum(width, 1.0), 4.0 * spacing)
         if self.init_task is None:
             start = task_space.sample_uniform(self.rng_)  # the reference's random start
         else:
@@ -144,7 +149,7 @@ class ADR(Teacher):
         ``boundary_sampling_p`` (exactly the bound's value, in task units)."""
         low, high = self.low_, self.high_
         task = low + self.rng_.random(self.task_space.dim) * (high - low)
-        np.clip(task, low, high, out=task)  # round-off must not leave the box
+        np.minimum(task, high, out=task)  # round-off must not leave the box (low + r w >= low)
         if self.rng_.random() < self.boundary_sampling_p:
             i = int(self.rng_.integers(self.task_space.dim))
             space = self.task_space
@@ -160,14 +165,16 @@ class ADR(Teacher):
     def _update(self, unit_task: np.ndarray, reward: float, info: dict[str, Any]) -> None:
         value = self._performance(reward, info)
         task = self.task_space.from_unit(unit_task)
+        on_low = (np.abs(task - self.low_) <= self._tol).tolist()  # with the bounds before
+        on_high = (np.abs(task - self.high_) <= self._tol).tolist()  # this episode
+        if not (any(on_low) or any(on_high)):
+            return
         low, high = self.low_.copy(), self.high_.copy()
         low_queues = [list(q) for q in self.low_queues_]
         high_queues = [list(q) for q in self.high_queues_]
         counts = {name: getattr(self, name + "_") for name in _COUNTERS}
         space = self.task_space
-        for i in range(space.dim):
-            at_low = abs(task[i] - low[i]) <= self._tol[i]
-            at_high = abs(task[i] - high[i]) <= self._tol[i]
+        for i, (at_low, at_high) in enumerate(zip(on_low, on_high, strict=True)):
             if at_low:
                 move = self._decide(low_queues[i], value, counts)
                 if move > 0:  # outwards: the lower bound goes down
