@@ -155,8 +155,7 @@ def train(
         Multiprocessing start method for ``vec_env="subproc"``.
     torch_threads:
         Torch intra-op threads while training (``torch.set_num_threads``; the previous count is
-        restored afterwards). Default 1: the networks are small, and with torch's default of one
-        thread per core SB3 SAC ran 5-13x slower on 2 cores (see :mod:`spalp.rl.sac`).
+        restored afterwards). Default 1: with one thread per core SB3 SAC ran 5-13x slower here.
     algo:
         The student, ``"sac"`` or ``"ppo"`` (``None``: the profile's; ``"ppo"`` for the point
         mass, ``"sac"`` otherwise). Fixed for the run: a resumed run keeps its algorithm.
