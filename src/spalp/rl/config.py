@@ -43,6 +43,9 @@ counts have maxima, strings are not booleans::
     [env]
     max_episode_steps = 2000  # None / absent: the registered limit
     kwargs = {}           # gym.make keyword arguments
+    id = "gym:Pendulum-v1"    # the env, instead of spalp train's ENV (a profile or gym:<ID>)
+    [env.task]            # gym:<ID> envs: each task dimension, an attribute of env.unwrapped
+    g = [8.0, 12.0]
 
     [evaluation]
     n_tasks = 50          # evaluate the first n tasks of the test set (of each, if several)
@@ -50,6 +53,7 @@ counts have maxima, strings are not booleans::
     max_episode_steps = 2000  # test episode limit (default: the training env's)
     seed = 0              # test episode i is reset with seed + i (and seeds stochastic actions)
     deterministic = true  # mean actions (default: the profile's; ball catching samples actions)
+    test_set = "original" # a named test set of the profile; gym:<ID> envs: a test-set JSON file
 
     [checkpoint]
     keep_models = 2       # model files kept (the newest); 0 keeps all. Teacher states are all kept
@@ -104,7 +108,7 @@ ALGOS = ("sac", "ppo")
 VEC_ENV_KINDS = ("dummy", "subproc")
 
 #: SAC settings: the closest SB3 equivalents of the ALP-GMM paper's Spinning Up SAC
-#: (shared/reference/stump-tracks.md).
+#: (Portelas et al., CoRL 2019; their code, flowersteam/teachDeepRL).
 SAC_DEFAULTS: dict[str, Any] = {
     "learning_rate": 1e-3,
     "buffer_size": 2_000_000,
@@ -120,7 +124,7 @@ SAC_DEFAULTS: dict[str, Any] = {
     "device": "auto",
 }
 
-#: PPO settings: SB3 equivalents of SPDL's point-mass PPO2 (shared/reference/point-mass-spdl.md):
+#: PPO settings: SB3 equivalents of SPDL's point-mass PPO2 (Klink et al.'s psclklnk/spdl):
 #: 2048 steps per iteration, 8 epochs of 32 minibatches (64 transitions), GAE lambda 0.99,
 #: gamma 0.95, value-function coefficient 1, no value clipping, no entropy bonus, no
 #: gradient-norm clipping, [64, 64] tanh networks; learning rate and clip range are the old
@@ -197,6 +201,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "env": {
         "max_episode_steps": Field(int, ge=1, le=MAX_EPISODE_STEPS, nullable=True),
         "kwargs": Field(dict, help="gym.make keyword arguments"),
+        "id": Field(str, help="the env: a training profile or gym:<ID>"),
+        "task": Field(dict, help="gym:<ID> envs: {attribute: [low, high]}"),
     },
     "evaluation": {
         "n_tasks": Field(int, ge=1, le=10**6, nullable=True),
@@ -204,7 +210,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "max_episode_steps": Field(int, ge=1, le=MAX_EPISODE_STEPS, nullable=True),
         "seed": SEED,
         "deterministic": Field(bool, nullable=True, help="absent: the profile's"),
-        "test_set": Field(str, nullable=True, help="a named test set of the profile"),
+        "test_set": Field(
+            str, nullable=True, help="a named test set of the profile (gym:<ID>: a file)"
+        ),
     },
     "checkpoint": {
         "keep_models": Field(int, ge=0, le=10**6, help="0 keeps all"),

@@ -27,6 +27,8 @@ from math import pi
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 from spalp.tasks import TaskSpace
 
 __all__ = [
@@ -53,14 +55,15 @@ class TrainingProfile:
         The env's task space (checked against ``env.unwrapped.task_space`` when it has one).
     reward_range:
         ``(low, high)`` episode returns mapped to teacher rewards 0 and 1 (clipped), passed as the
-        ``reward_range`` option of teachers that take one (ALP-GMM, SPALP).
+        ``reward_range`` option of teachers that take one (ALP-GMM, SPALP); ``None``: the
+        teachers get the raw returns.
     test_set:
         ``"mastery"`` metric: file name in ``spalp/data`` of the default test set (see
         :mod:`spalp.rl.test_sets`); ``test_sets`` may name alternatives, chosen with the config's
         ``[evaluation] test_set``.
     mastery_threshold:
         ``"mastery"`` metric: a test task is mastered when its episode's return is strictly above
-        this.
+        this. ``None`` (only with ``test_tasks``): the evaluation reports the mean test return.
     sac:
         SAC settings overriding :data:`spalp.rl.config.SAC_DEFAULTS` for this env.
     env_kwargs:
@@ -88,6 +91,15 @@ class TrainingProfile:
         PPO settings overriding :data:`spalp.rl.config.PPO_DEFAULTS` for this env.
     return_discount:
         ``gamma`` of the returns the teacher gets and the evaluation reports (1: undiscounted).
+    test_tasks:
+        ``"mastery"`` metric: the test tasks themselves, ``(n, d)`` in task units, instead of a
+        ``test_set`` file (the profiles of :func:`spalp.rl.gym_profiles.gym_profile`).
+    task_params:
+        Wrap the made env in :class:`~spalp.envs.task_params.TaskParams` over ``task_space``
+        (each task name an attribute of ``env.unwrapped``), for envs that take no task.
+    spec:
+        The arguments that rebuild the profile, stored in ``run.json`` as ``gym_env``
+        (``None`` for the registered profiles).
     hold_position_init:
         Zero the actor's mean output layer after building SAC, so that the initial policy's mean
         action is exactly 0 for every observation (:func:`spalp.rl.sac.init_hold_position`). For
@@ -97,7 +109,7 @@ class TrainingProfile:
     name: str
     env_id: str
     task_space: TaskSpace
-    reward_range: tuple[float, float]
+    reward_range: tuple[float, float] | None
     test_set: str = ""
     mastery_threshold: float | None = None
     sac: Mapping[str, Any] = field(default_factory=dict)
@@ -112,6 +124,9 @@ class TrainingProfile:
     algo: str = "sac"
     ppo: Mapping[str, Any] = field(default_factory=dict)
     return_discount: float = 1.0
+    test_tasks: Any = field(default=None, compare=False)
+    task_params: bool = False
+    spec: dict[str, Any] | None = field(default=None, compare=False)
 
     @property
     def return_name(self) -> str:
@@ -129,14 +144,27 @@ class TrainingProfile:
                 f"profile {self.name!r}: return_discount must be in (0, 1], got "
                 f"{self.return_discount!r}"
             )
-        lo, hi = self.reward_range
-        if not float(lo) < float(hi):
-            raise ValueError(f"profile {self.name!r}: reward_range needs low < high, got {lo, hi}")
+        if self.reward_range is not None:
+            lo, hi = self.reward_range
+            if not float(lo) < float(hi):
+                raise ValueError(
+                    f"profile {self.name!r}: reward_range needs low < high, got {lo, hi}"
+                )
+        if self.test_tasks is not None:
+            tasks = np.array(self.test_tasks, dtype=np.float64)
+            if tasks.ndim != 2 or tasks.shape[1] != self.task_space.dim or not len(tasks):
+                raise ValueError(
+                    f"profile {self.name!r}: test_tasks must be (n, {self.task_space.dim}), got "
+                    f"shape {tasks.shape}"
+                )
+            tasks.setflags(write=False)
+            object.__setattr__(self, "test_tasks", tasks)
         if self.metric == "mastery":
-            if not self.test_set or self.mastery_threshold is None:
+            has_set = bool(self.test_set) or self.test_tasks is not None
+            if not has_set or (self.mastery_threshold is None and self.test_tasks is None):
                 raise ValueError(
                     f"profile {self.name!r}: the 'mastery' metric needs test_set and "
-                    "mastery_threshold"
+                    "mastery_threshold (or test_tasks)"
                 )
         elif self.metric == "success":
             if not self.test_sets:
@@ -178,7 +206,8 @@ def get_profile(name: str) -> TrainingProfile:
             return profile
     raise ValueError(
         f"unknown environment {name!r}; training profiles: {', '.join(sorted(PROFILES))} "
-        f"(or their Gymnasium ids: {', '.join(p.env_id for p in PROFILES.values())})"
+        f"(or their Gymnasium ids: {', '.join(p.env_id for p in PROFILES.values())}); any "
+        f"other registered Gymnasium env: gym:{name} --task NAME=LOW:HIGH"
     )
 
 
@@ -198,7 +227,7 @@ register_profile(
         sac={},  # the SAC defaults are the walker's reference settings
         # The SPALP paper's walker runs use r_b = -0.1 (its best bound there).
         teacher_options={"spalp": {"reward_bound": -0.1}},
-        source="ALP-GMM paper's walker protocol (shared/reference/stump-tracks.md)",
+        source="ALP-GMM paper's walker protocol (Portelas et al. 2019, flowersteam/teachDeepRL)",
     )
 )
 
@@ -215,7 +244,7 @@ register_profile(
             [0.125 * pi, 0.6, 0.75], [0.5 * pi, 1.1, 4.0], names=("phi", "r", "d")
         ),
         reward_range=BALL_CATCHING_RETURN_RANGE,
-        # The original's SAC settings (shared/reference/ball-catching.md); the rest
+        # The original's SAC settings (Klink et al.'s psclklnk/spdl); the rest
         # (tau 0.005, device) are SAC_DEFAULTS'.
         sac={
             "learning_rate": 3e-4,
@@ -236,7 +265,7 @@ register_profile(
             "alp-gmm": {"fit_rate": 200},
             "spalp": {"fit_rate": 200, "reward_bound": -0.1},
         },
-        source="Klink et al.'s ball catching (shared/reference/ball-catching.md), SPALP paper 3.3",
+        source="Klink et al.'s ball catching (NeurIPS 2020, psclklnk/spdl), SPALP paper 3.3",
         metric="success",
         test_sets={
             "target": "ball_catching_target_test_set.json",
@@ -283,6 +312,15 @@ _POINT_MASS_CURROT = {
 }
 #: The reference's ALP-GMM settings for PPO on the 3-D point mass.
 _POINT_MASS_ALP = {"random_ratio": 0.3, "fit_rate": 100, "max_history": 500}
+#: ADR (no reference run on the point mass): its box starts at SPDL's initial mean (a 4.25 m gate
+#: in the middle, easy), and grows by 1/30 of each range (the default) where at least half of a
+#: bound's last 10 episodes succeed, shrinking where none does. Chosen here, not tuned.
+_POINT_MASS_ADR = {
+    "init_task": [0.0, 4.25, 2.0],
+    "performance": "success",
+    "max_reward_thr": 0.5,
+    "min_reward_thr": 0.0,
+}
 
 register_profile(
     TrainingProfile(
@@ -311,9 +349,10 @@ register_profile(
             # value (walker and ball catching), never tuned here.
             "spalp": {**_POINT_MASS_ALP, "reward_bound": -0.1},
             "spdl": _POINT_MASS_SPDL,
+            "adr": _POINT_MASS_ADR,
             "currot": _POINT_MASS_CURROT,
         },
-        source="Klink et al.'s contextual point mass (shared/reference/point-mass-spdl.md)",
+        source="Klink et al.'s contextual point mass (NeurIPS 2020, psclklnk/spdl)",
         metric="success",
         test_sets={
             "target": "point_mass_target_test_set.json",

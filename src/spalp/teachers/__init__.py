@@ -1,6 +1,6 @@
 """Curriculum teachers: :class:`RandomTeacher`, :class:`ALPGMM`, :class:`SPALP`, and the
 baselines :class:`RIAC`, :class:`CovarGMM`, :class:`SPDL` (SPDL / SPDL2, Klink et al.) and
-:class:`CURROT` (Klink et al., 2022).
+:class:`ADR` (automatic domain randomization); :class:`CURROT` (Klink et al., 2022).
 
 >>> from spalp import TaskSpace
 >>> from spalp.teachers import make
@@ -11,11 +11,12 @@ baselines :class:`RIAC`, :class:`CovarGMM`, :class:`SPDL` (SPDL / SPDL2, Klink e
 
 import os
 
+from spalp.teachers.adr import ADR
 from spalp.teachers.alp_gmm import ALPGMM
 from spalp.teachers.base import STATE_FORMAT_VERSION, Teacher, TeacherStateError
 from spalp.teachers.covar_gmm import CovarGMM
 from spalp.teachers.currot import CURROT
-from spalp.teachers.fits import FitListener, FitRecord
+from spalp.teachers.fits import FitListener, FitLogRow, FitRecord, TaskHistory
 from spalp.teachers.random import RandomTeacher
 from spalp.teachers.registry import available, get_class, make, register
 from spalp.teachers.riac import RIAC
@@ -23,6 +24,7 @@ from spalp.teachers.spalp import SPALP, solve_alpha, squash
 from spalp.teachers.spdl import SPDL
 
 __all__ = [
+    "ADR",
     "ALPGMM",
     "CURROT",
     "RIAC",
@@ -31,8 +33,10 @@ __all__ = [
     "STATE_FORMAT_VERSION",
     "CovarGMM",
     "FitListener",
+    "FitLogRow",
     "FitRecord",
     "RandomTeacher",
+    "TaskHistory",
     "Teacher",
     "TeacherStateError",
     "available",

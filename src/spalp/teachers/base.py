@@ -101,6 +101,8 @@ class Teacher(ABC):
         Seed of the teacher's ``numpy.random.Generator`` (``None`` draws fresh OS entropy; ``0``
         is a seed like any other). Every random choice of the teacher flows from it.
 
+    Notes
+    -----
     Subclasses implement :meth:`_sample_unit` (a task in the unit cube) and :meth:`_update` and list
     their constructor parameters in :attr:`_param_names`; array state goes through
     :meth:`_get_arrays` / :meth:`_set_arrays`, scalar state through :meth:`_get_scalars` /
@@ -109,6 +111,9 @@ class Teacher(ABC):
 
     #: Registry name, set by :func:`spalp.teachers.register`.
     name: ClassVar[str] = ""
+    #: Whether the teacher publishes :class:`~spalp.teachers.FitRecord` s to its fit listeners
+    #: (the ALP-GMM family); the others never call them.
+    publishes_fits: ClassVar[bool] = False
     #: Constructor keyword parameters (besides ``task_space`` and ``seed``), saved with the state.
     _param_names: ClassVar[tuple[str, ...]] = ()
     #: Parameters added after the version-2 state layout, with their defaults (the constructor's).
