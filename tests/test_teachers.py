@@ -655,7 +655,8 @@ def test_make_passes_options() -> None:
 
 
 def test_make_unknown_name() -> None:
-    with pytest.raises(ValueError, match=r"unknown teacher 'nope'; available: adr, alp-gmm, covar-gmm, currot, "):
+    names = "adr, alp-gmm, covar-gmm, currot, "
+    with pytest.raises(ValueError, match=f"unknown teacher 'nope'; available: {names}"):
         make("nope", TaskSpace.unit(2))
     with pytest.raises(TypeError, match="teacher name must be a string"):
         get_class(3)  # type: ignore[arg-type]
