@@ -25,6 +25,7 @@ from typing import Any
 
 from spalp.rl.config import ALGOS, TRAIN_ARGS
 from spalp.rl.sac import TORCH_THREADS
+from spalp.rl.wandb_log import PROJECT, WANDB_MODES
 from spalp.schema import OUT, Field, flag_type
 
 __all__ = ["add_evaluate_parser", "add_train_parser", "run_evaluate", "run_train"]
@@ -140,8 +141,28 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         "networks, and fair to other runs on the machine)",
     )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_wandb_flags(p)
     p.set_defaults(func=run_train)
     return p
+
+
+def _add_wandb_flags(p: argparse.ArgumentParser) -> None:
+    """``--wandb``, ``--wandb-project NAME``, ``--wandb-mode MODE`` (:mod:`spalp.rl.wandb_log`)."""
+    w = p.add_argument_group("experiment tracking (the wandb extra; SB3 students)")
+    w.add_argument(
+        "--wandb", action="store_true",
+        help="log the run to Weights & Biases: SB3's logger scalars (rollout/, train/, "
+        "teacher/, eval/), the run's settings as its config, files in OUT/wandb; --resume "
+        "continues the same wandb run",
+    )  # fmt: skip
+    w.add_argument(
+        "--wandb-project", type=flag_type(PROJECT, "wandb_project"), default=None,
+        metavar="NAME", help="the wandb project (default: spalp)",
+    )  # fmt: skip
+    w.add_argument(
+        "--wandb-mode", choices=WANDB_MODES, default=None,
+        help="wandb's mode (default: wandb's own, WANDB_MODE or online)",
+    )  # fmt: skip
 
 
 def add_evaluate_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -209,8 +230,11 @@ def run_train(args: argparse.Namespace) -> int:
                 vec_env=args.vec_env,
                 progress=not args.no_progress,
                 torch_threads=args.torch_threads,
+                wandb=args.wandb,
+                wandb_project=args.wandb_project,
+                wandb_mode=args.wandb_mode,
             )
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, ImportError) as exc:  # ImportError: a missing extra
         print(f"spalp train: error: {exc}", file=sys.stderr)
         return 2
     final = last_evaluation(run_dir)

@@ -57,8 +57,9 @@ from spalp.rl.run_files import (
 from spalp.rl.run_plan import RunPlan, plan_run
 from spalp.rl.sac import TORCH_THREADS, init_hold_position, sac_kwargs, using_torch_threads
 from spalp.rl.teachers import make_teacher, start_teacher, teacher_options
+from spalp.rl.wandb_log import RUN_ID_KEY, WandbSettings, check_wandb
 from spalp.schema import check_value
-from spalp.teachers import Teacher
+from spalp.teachers import Teacher, get_class
 
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -100,6 +101,7 @@ class _Session:
     start_method: str | None
     torch_threads: int
     algo: str
+    wandb: WandbSettings | None = None
 
 
 def train(
@@ -119,7 +121,8 @@ def train(
     start_method: str | None = None,
     torch_threads: int = 1,
     algo: str | None = None,
-) -> Path:
+    wandb: bool = False, wandb_project: str | None = None, wandb_mode: str | None = None,
+) -> Path:  # fmt: skip
     """Train a student (SAC or PPO) with a curriculum teacher; returns the run directory.
 
     Parameters
@@ -131,6 +134,8 @@ def train(
         ``"random"``, ``"alp-gmm"`` or ``"spalp"`` (any registered teacher).
     steps:
         Total env steps (transitions over all workers) of the run, resumed part included.
+        Warns (:class:`~spalp.rl.preflight.TrainingSetupWarning`) before training when it
+        cannot pass SAC's ``learning_starts`` or may not reach the teacher's first fit.
     eval_every:
         Env steps between test-set evaluations (each followed by a checkpoint).
     n_envs:
@@ -160,14 +165,9 @@ def train(
     algo:
         The student, ``"sac"`` or ``"ppo"`` (``None``: the profile's; ``"ppo"`` for the point
         mass, ``"sac"`` otherwise). Fixed for the run: a resumed run keeps its algorithm.
-
-    Notes
-    -----
-    Warns (:class:`~spalp.rl.preflight.TrainingSetupWarning`) before training when ``steps``
-    cannot pass SAC's ``learning_starts`` or may not reach the teacher's first fit.
+    wandb, wandb_project, wandb_mode:
+        Log to Weights & Biases, its project and mode (SB3 students; :mod:`spalp.rl.wandb_log`).
     """
-    from spalp.teachers import get_class
-
     profile = env_id if isinstance(env_id, TrainingProfile) else resolve_profile(
         env_id, config=config, out=out, resume=resume, algo=algo)  # fmt: skip
     session = _check_session(
@@ -175,14 +175,14 @@ def train(
         steps=steps, eval_every=eval_every, n_envs=n_envs, seed=seed, reward_bound=reward_bound,
         config=config, resume=resume, vec_env=vec_env, progress=progress,
         start_method=start_method, torch_threads=torch_threads,
+        wandb=check_wandb(wandb, wandb_project, wandb_mode),
     )  # fmt: skip
     teacher_key = get_class(teacher_name).name  # canonical name; ValueError if unknown
     own_loop = _own_loop(session, profile, teacher_key, out)
     if own_loop is not None:
         return own_loop
-    run_dir = Path(out)
-    with run_lock(run_dir, resume=resume):
-        return _train_locked(profile, teacher_key, run_dir, session)
+    with run_lock(Path(out), resume=resume):
+        return _train_locked(profile, teacher_key, Path(out), session)
 
 
 def _own_loop(
@@ -194,10 +194,11 @@ def _own_loop(
     student = get_student(s.algo)
     if student.trains is None:
         return None
-    defaults = {"vec_env": "dummy", "torch_threads": 1, "start_method": None}
+    defaults = {"vec_env": "dummy", "torch_threads": 1, "start_method": None, "wandb": None}
     for name, default in defaults.items():
         value = getattr(s, name)
         if value != default:
+            value = True if name == "wandb" else value
             raise ValueError(f"{name} = {value!r} applies to the SB3 students, not {s.algo}")
     return student.trains(
         profile, teacher_key, steps=s.steps, eval_every=s.eval_every, n_envs=s.n_envs,
@@ -265,9 +266,10 @@ def _train_locked(
             )  # fmt: skip
             callbacks = _callbacks(run_dir, plan, teacher, student, evaluator, log, s)
             # Everything is read and checked: from here on the run directory changes.
-            _write_run_file(run_dir, profile, plan, options, s)
+            settings = _write_run_file(run_dir, profile, plan, options, s)
             evaluator.write_record(run_dir)
-            _learn(run_dir, plan, student, log, callbacks, s)
+            with _tracker(run_dir, settings, s) as tracker:
+                _learn(run_dir, plan, student, log, callbacks, s, tracker)
         finally:
             student.venv.close()
     _write_summary(run_dir, profile, teacher_key, options, s)
@@ -303,28 +305,56 @@ def _write_run_file(
     plan: RunPlan,
     options: dict[str, Any],
     session: _Session,
-) -> None:
-    """``run.json``: the run's fixed settings and what this session was started with.
+) -> dict[str, Any]:
+    """``run.json``: the run's fixed settings and what this session was started with; returned.
 
     Also marks the directory's records format, and removes the ``summary.json`` of an earlier
-    session: the run is complete again only when this session has reached ``steps``.
+    session: the run is complete again only when this session has reached ``steps``. The wandb
+    run id of an earlier session is kept (a new one is made for a first ``wandb`` session).
     """
+    run_id = _stored_wandb_id(run_dir)  # a fresh run has no run.json (plan_run checks)
+    if run_id is None and session.wandb is not None:
+        from spalp.rl.wandb_log import new_run_id
+
+        run_id = new_run_id()
     run_dir.mkdir(parents=True, exist_ok=True)
     write_format(run_dir, profile.name)
     (run_dir / SUMMARY).unlink(missing_ok=True)
-    write_json(
-        run_dir / RUN_FILE,
-        {
-            **plan.settings,
-            "env_id": profile.env_id,
-            "teacher_options": options,
-            "steps": session.steps,
-            "eval_every": session.eval_every,
-            "vec_env": session.vec_env,
-            "resolved_config": plan.cfg,
-            "profile_source": profile.source,
-        },
-    )
+    settings = {
+        **plan.settings,
+        "env_id": profile.env_id,
+        "teacher_options": options,
+        "steps": session.steps,
+        "eval_every": session.eval_every,
+        "vec_env": session.vec_env,
+        "resolved_config": plan.cfg,
+        "profile_source": profile.source,
+        **({} if run_id is None else {RUN_ID_KEY: run_id}),
+    }
+    write_json(run_dir / RUN_FILE, settings)
+    return settings
+
+
+def _stored_wandb_id(run_dir: Path) -> str | None:
+    """The wandb run id in ``run_dir``'s ``run.json`` (a run resumed), or ``None``."""
+    from spalp.records import read_json
+
+    path = run_dir / RUN_FILE
+    if not path.is_file():
+        return None
+    run_id = read_json(path).get(RUN_ID_KEY)
+    return run_id if isinstance(run_id, str) and run_id.isascii() and run_id.isalnum() else None
+
+
+def _tracker(run_dir: Path, settings: dict[str, Any], s: _Session) -> Any:
+    """The session's wandb run (:func:`~spalp.rl.wandb_log.wandb_run`), or a null context."""
+    from contextlib import nullcontext
+
+    if s.wandb is None:
+        return nullcontext(None)
+    from spalp.rl.wandb_log import wandb_run
+
+    return wandb_run(s.wandb, run_dir, settings, settings[RUN_ID_KEY])
 
 
 @dataclass
@@ -407,8 +437,12 @@ def _learn(
     log: EvaluationLog | RateLog,
     callbacks: CallbackList,
     s: _Session,
+    tracker: Any = None,
 ) -> None:
-    """Drop the evaluation rows to be redone, then train up to ``s.steps`` env steps."""
+    """Drop the evaluation rows to be redone, then train up to ``s.steps`` env steps.
+
+    ``tracker``: an extra SB3 logger output format (the wandb run's), or ``None``.
+    """
     from spalp.rl.checkpoints import restore_student_state
     from spalp.rl.sac import set_run_logger
 
@@ -417,6 +451,8 @@ def _learn(
     # its first checkpoint).
     log.truncate_after(plan.start if plan.checkpoint is not None else -1)
     set_run_logger(model, run_dir, plan.cfg, start)
+    if tracker is not None:
+        model.logger.output_formats.append(tracker)
     if s.steps > start:
         if student.state is not None:  # the random streams, then the update still to be made
             restore_student_state(model, student.state, s.steps)
