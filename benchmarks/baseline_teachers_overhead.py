@@ -52,7 +52,7 @@ import numpy as np
 import spalp.teachers.alp_gmm as alp_module
 import spalp.teachers.covar_gmm as covar_module
 from spalp import TaskSpace
-from spalp.teachers import ADR, CURROT, RIAC, SPDL, Teacher, make
+from spalp.teachers import ADR, RIAC, Teacher, make
 
 
 def reward_of(task: np.ndarray, episode: int, noise: float) -> float:
@@ -116,17 +116,11 @@ def bench_riac(episodes: int, seed: int) -> tuple[dict[str, float], RIAC]:
     return out, teacher
 
 
-def bench_spdl(episodes: int, seed: int, **options: Any) -> tuple[dict[str, float], SPDL]:
-    teacher = make("spdl", TaskSpace.unit(2), seed=seed, **options)
-    watch = Stopwatch(teacher._step)
-    teacher._step = watch  # type: ignore[method-assign]  # an instance attribute: timed
-    out = run(teacher, episodes, watch, seed)
-    del teacher._step
-    return out, teacher
-
-
-def bench_currot(episodes: int, seed: int, **options: Any) -> tuple[dict[str, float], CURROT]:
-    teacher = make("currot", TaskSpace.unit(2), seed=seed, **options)
+def bench_updates(
+    name: str, episodes: int, seed: int, **options: Any
+) -> tuple[dict[str, float], Teacher]:
+    """A teacher whose distribution updates (``_step``: SPDL, CURROT) are timed apart."""
+    teacher = make(name, TaskSpace.unit(2), seed=seed, **options)
     watch = Stopwatch(teacher._step)
     teacher._step = watch  # type: ignore[method-assign]  # an instance attribute: timed
     out = run(teacher, episodes, watch, seed)
@@ -222,11 +216,11 @@ def main() -> None:
     rows, teacher = ([], None) if only else other_rows(args)
     spdl_teachers, currot_teachers = [], []
     for label, options in SPDL_RUNS if not (args.only_currot or args.only_adr) else ():
-        result, spdl = bench_spdl(args.spdl_episodes, args.seed, **options)
+        result, spdl = bench_updates("spdl", args.spdl_episodes, args.seed, **options)
         rows.append((label, "-", result, "update"))
         spdl_teachers.append((label, spdl))
     for label, options in CURROT_RUNS if not (args.only_spdl or args.only_adr) else ():
-        result, currot = bench_currot(args.currot_episodes, args.seed, **options)
+        result, currot = bench_updates("currot", args.currot_episodes, args.seed, **options)
         rows.append((label, "-", result, "update"))
         currot_teachers.append((label, currot))
     adr = None

@@ -133,19 +133,28 @@ def _teacher_table(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _fisher_family(groups: dict[str, np.ndarray], pairs: list[tuple[str, str]]) -> list[str]:
+def _solved_cell(groups: dict[str, np.ndarray], a: str, b: str) -> str:
+    return f"{int(groups[a].sum())}/{groups[a].size} vs {int(groups[b].sum())}/{groups[b].size}"
+
+
+def _fisher_ps(groups: dict[str, np.ndarray], pairs: list[tuple[str, str]]) -> list[float]:
+    """Fisher's exact two-sided p of solved / not solved, per pair."""
     from scipy import stats
 
-    lines = ["| pair | solved | Fisher p | Holm p |", "|---|---:|---:|---:|"]
     ps = []
     for a, b in pairs:
         x, y = groups[a], groups[b]
         table = [[int(x.sum()), int(x.size - x.sum())], [int(y.sum()), int(y.size - y.sum())]]
         ps.append(float(stats.fisher_exact(table).pvalue))
+    return ps
+
+
+def _fisher_family(groups: dict[str, np.ndarray], pairs: list[tuple[str, str]]) -> list[str]:
+    lines = ["| pair | solved | Fisher p | Holm p |", "|---|---:|---:|---:|"]
+    ps = _fisher_ps(groups, pairs)
     for (a, b), p, ph in zip(pairs, ps, holm(ps), strict=True):
         mark = " (primary)" if (a, b) in PRIMARY else ""
-        lines.append(f"| {a} - {b}{mark} | {int(groups[a].sum())}/{groups[a].size} vs "
-                     f"{int(groups[b].sum())}/{groups[b].size} | {p:.3g} | {ph:.3g} |")  # fmt: skip
+        lines.append(f"| {a} - {b}{mark} | {_solved_cell(groups, a, b)} | {p:.3g} | {ph:.3g} |")
     return lines
 
 
@@ -226,20 +235,12 @@ PRIMARY_METRICS = ("final_target_return", "solved")
 def _primary_results(rows: list[dict[str, Any]], metric: str) -> dict[tuple[str, str], tuple]:
     """Per primary pair: ``(cell text, difference, Holm p)``, Holm over all 15 pairs of the
     metric as the plan says (Fisher's test for ``solved``, Welch for the others)."""
-    from scipy import stats
-
     groups = _groups(rows, metric)
     pairs = _pairs(sorted(groups))
     if metric == "solved":
-        ps = []
-        for a, b in pairs:
-            x, y = groups[a], groups[b]
-            table = [[int(x.sum()), int(x.size - x.sum())], [int(y.sum()), int(y.size - y.sum())]]
-            ps.append(float(stats.fisher_exact(table).pvalue))
-        cells = {(a, b): (f"{int(groups[a].sum())}/{groups[a].size} vs {int(groups[b].sum())}/"
-                          f"{groups[b].size}", groups[a].mean() - groups[b].mean())
+        cells = {(a, b): (_solved_cell(groups, a, b), groups[a].mean() - groups[b].mean())
                  for a, b in pairs}  # fmt: skip
-        holm_ps = dict(zip(pairs, holm(ps), strict=True))
+        holm_ps = dict(zip(pairs, holm(_fisher_ps(groups, pairs)), strict=True))
     else:
         family = compare_family({f"{a} - {b}": (groups[a], groups[b]) for a, b in pairs})
         cells, holm_ps = {}, {}
