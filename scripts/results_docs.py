@@ -179,6 +179,34 @@ EQUIVALENCE_MARGIN = 0.5
 STUDENTS = ("sb3-ppo", "jax-ppo-bootstrap", "jax-ppo")
 
 
+#: The command that made the runs of docs/results/beyond.md (its report names it).
+BEYOND_COMMAND = "spalp reproduce beyond --out runs/beyond-harder --jobs 2"
+
+
+def beyond() -> str:
+    """docs/results/beyond.md's report, as ``spalp reproduce beyond`` writes it but for its title:
+    the options chosen on the tuning runs, the held-out means, differences, intervals and tests,
+    all recomputed from data/beyond.csv (the tuning and held-out runs)."""
+    from spalp.experiments.beyond import PROTOCOL, choose, report
+
+    rows = read_data(DATA / "beyond.csv")
+    chosen = choose(PROTOCOL, summaries(rows, "tuning"))
+    text = report(PROTOCOL, chosen, summaries(rows, "heldout"), BEYOND_COMMAND)
+    return text.split("\n", 2)[2].lstrip("\n")
+
+
+def beyond_figures() -> list[Path]:
+    """docs/results/beyond/curves.png: % mastered of every held-out run group, from the data.
+    (The ALP-scale and alpha figures beside it need the fits of the run directories: the command
+    draws them, ``spalp.plots.plot_beyond``.)"""
+    from spalp.experiments.data import read_curves, records
+    from spalp.plots import plot_curves
+
+    runs = records(read_data(DATA / "beyond.csv"), read_curves(DATA / "beyond_curves.csv"),
+                   split="heldout")  # fmt: skip
+    return [plot_curves(runs, DOCS / "beyond" / "curves.png")]
+
+
 def point_mass_equivalence() -> str:
     """docs/results/point_mass.md's validation table: SB3 PPO and jax-ppo, random teacher, 10
     seeds each, 200 iterations; TOST of the final uniform discounted return within +-0.5."""
@@ -361,6 +389,7 @@ def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
 #: not checked byte for byte (matplotlib's output varies with its version and fonts).
 FIGURES: dict[str, Callable[[], list[Path]]] = {
     "table1": table1_figures,
+    "beyond": beyond_figures,
     "point_mass_equivalence": point_mass_equivalence_figure,
     "point_mass_jax": lambda: point_mass_teacher_figure("point_mass_jax", "jax_curves.png"),
     "point_mass_jax_rerun": lambda: point_mass_teacher_figure("point_mass_jax_rerun",
@@ -376,6 +405,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "table1": ("table1.md", table1),
     "harder_toy": ("harder_toy.md", harder_toy),
     "toy_baselines": ("toy_baselines.md", toy_baselines),
+    "beyond": ("beyond.md", beyond),
     "walker": ("README.md", walker),
     "ball": ("README.md", ball),
     "point_mass_jax": ("point_mass.md", point_mass_jax),
@@ -394,7 +424,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
 #: While that file is absent *and* the document has no markers for the block, ``--check`` and
 #: ``--figures`` report it as pending and skip it; markers without the data, or the data without
 #: markers, are errors (a deleted data file cannot pass as pending).
-AWAITING: dict[str, str] = {}
+AWAITING: dict[str, str] = {"beyond": "beyond.csv"}
 
 
 def pending(name: str, text: str | None = None) -> bool:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,7 @@ from spalp.experiments.runs import RunSpec, register_run_kind
 from spalp.records import CURVE, TEACHER_STATE, FitLog, write_csv
 from spalp.teachers import Teacher, make
 
-__all__ = ["CURVE_EVERY", "make_toy_teacher", "run_toy"]
+__all__ = ["CURVE_EVERY", "TOY_PROFILE", "make_toy_teacher", "run_toy", "toy_options"]
 
 #: Episodes between two points of the % mastered curve.
 CURVE_EVERY = 1000
@@ -21,11 +22,66 @@ CURVE_EVERY = 1000
 TOY_REWARD_RANGE = (0.0, 1.0)
 
 
+def _mastery(env: HypercubeEnv) -> float:
+    """The reward above which an episode's cube counts as mastered: ``threshold / cap``."""
+    return env.threshold / env.cap
+
+
+def _uniform_gaussian(env: HypercubeEnv) -> tuple[list[float], list[float]]:
+    """Mean and std of the uniform distribution over the task cube (the toy scores every cube
+    alike): 0.5 and 1/sqrt(12) per dimension."""
+    dim = env.task_space.dim
+    return [0.5] * dim, [1.0 / np.sqrt(12.0)] * dim
+
+
+def _corner(env: HypercubeEnv) -> tuple[list[float], list[float]]:
+    """Where the easy tasks are: the centre of the corner cube (the one learnable from the start)
+    in the relevant dimensions, half a cube's width as std; irrelevant dimensions uniform."""
+    mean, std = _uniform_gaussian(env)
+    half = 0.5 / env.cubes_per_dim
+    mean[: env.dims], std[: env.dims] = [half] * env.dims, [half] * env.dims
+    return mean, std
+
+
+def _target(env: HypercubeEnv) -> dict[str, Any]:
+    mean, std = _uniform_gaussian(env)
+    return {"perf_lb": _mastery(env), "target_mean": mean, "target_std": std}
+
+
+#: What a teacher is given on the toy unless the run's options say otherwise (docs/toy.md):
+#:
+#: - every threshold a teacher compares rewards with is the toy's mastery level (a reward above it
+#:   means the cube is mastered);
+#: - a teacher that moves towards a target distribution (SPDL, CURROT) gets the Gaussian with the
+#:   moments of the uniform distribution the toy scores;
+#: - a teacher whose algorithm starts from given easy tasks (ADR's start task, GoalGAN's
+#:   pretraining Gaussian, SPDL's initial Gaussian) starts at the corner cube, the one learnable
+#:   from the start.
+#:
+#: Teachers absent here (random, ALP-GMM, RIAC, Covar-GMM) run at their defaults.
+TOY_PROFILE: dict[str, Callable[[HypercubeEnv], dict[str, Any]]] = {
+    "spalp": lambda env: {"reward_range": TOY_REWARD_RANGE},
+    "adr": lambda env: {"max_reward_thr": _mastery(env), "min_reward_thr": 0.0,
+                        "init_task": _corner(env)[0]},
+    "goal-gan": lambda env: {"success_threshold": _mastery(env), "use_pretrained_samples": True,
+                             "initial_mean": _corner(env)[0], "initial_std": _corner(env)[1]},
+    "setter-solver": lambda env: {"success_threshold": _mastery(env)},
+    "spdl": lambda env: {**_target(env), "init_mean": _corner(env)[0],
+                         "init_std": _corner(env)[1]},
+    "currot": _target,
+}  # fmt: skip
+
+
+def toy_options(name: str, env: HypercubeEnv, options: dict[str, Any] | None = None) -> dict:
+    """The options teacher ``name`` runs with on ``env``: :data:`TOY_PROFILE`'s, then
+    ``options`` (a run's own) over them."""
+    profile = TOY_PROFILE.get(name)
+    return {**(profile(env) if profile is not None else {}), **(options or {})}
+
+
 def make_toy_teacher(spec: RunSpec, env: HypercubeEnv) -> Teacher:
-    """The teacher of a toy run, seeded with the run's seed."""
-    options = dict(spec.teacher.get("options", {}))
-    if spec.teacher["name"] == "spalp":
-        options.setdefault("reward_range", TOY_REWARD_RANGE)
+    """The teacher of a toy run, seeded with the run's seed (:func:`toy_options`)."""
+    options = toy_options(spec.teacher["name"], env, spec.teacher.get("options", {}))
     return make(spec.teacher["name"], env.task_space, seed=spec.seed, **options)
 
 
