@@ -1,0 +1,170 @@
+"""The toy zoo: every teacher on the toy rows, analysed as docs/results/toy_zoo_plan.md fixes it.
+
+Input: the per-run data of ``bash docs/results/configs/toy_zoo.sh`` (``data/toy_zoo.csv`` and its
+curves, :mod:`spalp.experiments.data`). Per row and teacher, the mean ± SE and a 95 % BCa interval
+of the final % mastered (primary) and the mean % mastered over the curve's points (secondary);
+per row, every teacher against ALP-GMM and against random (Welch, BCa interval of the
+difference), Holm's correction over the whole family of each metric; the exact permutation test
+beside comparisons where one value holds most of the pooled values; a summary per teacher.
+Only rows where every teacher has every seed are analysed (the plan's rule for partial results).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from spalp.experiments.data import Curves
+from spalp.experiments.stats import Comparison, compare_family, permutation_p, share_at
+
+__all__ = ["METRICS", "REFERENCES", "ROWS", "TEACHERS", "mean_mastered", "report"]
+
+#: The plan's rows, in its order.
+ROWS = ("d2-linear-notl", "d2-linear-tl", "d2-sigmoid-notl", "d2-sigmoid-tl", "d3-linear-notl",
+        "d3-linear-tl", "d3-sigmoid-notl", "d3-sigmoid-tl", "d2c20", "d3c8", "d2c20t4")  # fmt: skip
+#: The plan's teachers, in its order.
+TEACHERS = ("random", "alp-gmm", "spalp", "riac", "covar-gmm", "adr", "spdl", "currot",
+            "goal-gan", "setter-solver")  # fmt: skip
+#: Every other teacher is compared with each of these, per row.
+REFERENCES = ("alp-gmm", "random")
+#: metric -> what the tables call it (the first is the primary).
+METRICS = {"final_mastered": "final % mastered", "mean_mastered": "mean % mastered"}
+#: Points of a complete toy curve (0, 1000, ..., 40 000 episodes).
+CURVE_POINTS = 41
+SEEDS = 10
+
+Values = dict[tuple[str, str], np.ndarray]
+
+
+def mean_mastered(rows: Sequence[dict[str, Any]], curves: Curves) -> list[dict[str, Any]]:
+    """``rows`` with ``mean_mastered``: the mean of each run's curve points (``ValueError``
+    naming a run whose curve is not complete)."""
+    out = []
+    for row in rows:
+        _, y = curves.get((row["split"], row["run"]), (np.zeros(0), np.zeros(0)))
+        if y.size != CURVE_POINTS:
+            raise ValueError(f"run {row['run']}: {y.size} curve points, expected {CURVE_POINTS}")
+        out.append({**row, "mean_mastered": float(np.mean(y))})
+    return out
+
+
+def _values(rows: Sequence[dict[str, Any]], metric: str) -> Values:
+    groups: dict[tuple[str, str], list[tuple[int, float]]] = {}
+    for r in rows:
+        groups.setdefault((r["env"], r["teacher_name"]), []).append((r["seed"], float(r[metric])))
+    return {k: np.array([v for _, v in sorted(g)]) for k, g in groups.items()}
+
+
+def _complete(values: Values) -> list[str]:
+    return [row for row in ROWS
+            if all(values.get((row, t), np.zeros(0)).size == SEEDS for t in TEACHERS)]  # fmt: skip
+
+
+def _family(values: Values, rows: Sequence[str]) -> dict[str, Comparison]:
+    pairs = {f"{row} | {t} - {ref}": (values[(row, t)], values[(row, ref)])
+             for row in rows for ref in REFERENCES for t in TEACHERS if t != ref}  # fmt: skip
+    return compare_family(pairs)
+
+
+def _bca(values: np.ndarray) -> tuple[float, float]:
+    from scipy import stats
+
+    from spalp.experiments.stats import quiet_precision_loss
+
+    if np.ptp(values) == 0:
+        return float(values[0]), float(values[0])
+    with quiet_precision_loss():
+        res = stats.bootstrap((values,), np.mean, n_resamples=10_000, method="BCa",
+                              random_state=np.random.default_rng(0))  # fmt: skip
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _cell(v: np.ndarray) -> str:
+    low, high = _bca(v)
+    return f"{v.mean():.2f} ± {v.std(ddof=1) / np.sqrt(v.size):.2f} [{low:.1f}, {high:.1f}]"
+
+
+def _vs(c: Comparison) -> str:
+    star = "**" if c.p_holm < 0.05 else ""
+    return f"{star}{c.difference:+.2f}{star} ({c.p_holm:.2g})"
+
+
+def _row_table(row: str, values: dict[str, Values], families: dict[str, dict]) -> list[str]:
+    head = ["teacher"] + [f"{name} (mean ± SE [95 % BCa])" for name in METRICS.values()]
+    head += [f"{name}: - {ref} (Holm p)" for name in ("final", "mean") for ref in REFERENCES]
+    lines = [f"### {row}", "", "| " + " | ".join(head) + " |",
+             "|---|" + "---:|" * (len(head) - 1)]  # fmt: skip
+    for t in TEACHERS:
+        cells = [_cell(values[m][(row, t)]) for m in METRICS]
+        for m in METRICS:
+            cells += ["" if t == ref else _vs(families[m][f"{row} | {t} - {ref}"])
+                      for ref in REFERENCES]  # fmt: skip
+        lines.append(f"| {t} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
+def _ties(values: Values, family: dict[str, Comparison]) -> list[str]:
+    lines = []
+    for name, c in family.items():
+        row, pair = name.split(" | ")
+        t, ref = pair.split(" - ")
+        a, b = values[(row, t)], values[(row, ref)]
+        _, counts = np.unique(np.concatenate([a, b]), return_counts=True)
+        if len(counts) > 1 and 2 * counts.max() > counts.sum():
+            (ka, na), (kb, nb) = share_at(a), share_at(b)
+            lines.append(f"| {row} | {t} - {ref} | {c.difference:+.2f} | {ka}/{na} | {kb}/{nb} "
+                         f"| {permutation_p(a, b):.3g} |")  # fmt: skip
+    head = ["", "Comparisons where one value holds more than half of the pooled 20 (final % "
+            "mastered): the runs at 100 % per side and the exact permutation test (uncorrected):",
+            ""]  # fmt: skip
+    if not lines:
+        return [*head, "none."]
+    return [*head, "| row | pair | difference | at 100 % (teacher) | at 100 % (reference) | "
+            "exact permutation p |", "|---|---|---:|---:|---:|---:|", *lines]
+
+
+def _summary(values: Values, family: dict[str, Comparison], rows: Sequence[str]) -> list[str]:
+    ranks: dict[str, list[float]] = {t: [] for t in TEACHERS}
+    for row in rows:
+        means = np.array([values[(row, t)].mean() for t in TEACHERS])
+        order = (-means).argsort(kind="stable").argsort()  # 0 = best; ties: plan order
+        for t, rank in zip(TEACHERS, order, strict=True):
+            ranks[t].append(float(rank) + 1.0)
+    head = ["teacher", "mean rank (1 = best)"] + [f"{side} {ref}" for ref in REFERENCES
+                                                  for side in ("above", "below")]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    for t in TEACHERS:
+        cells = [f"{np.mean(ranks[t]):.1f}"]
+        for ref in REFERENCES:
+            for sign in (1, -1):
+                hits = [row for row in rows if t != ref
+                        and family[f"{row} | {t} - {ref}"].p_holm < 0.05
+                        and sign * family[f"{row} | {t} - {ref}"].difference > 0]  # fmt: skip
+                cells.append("" if t == ref else f"{len(hits)}" + (f" ({', '.join(hits)})"
+                                                                   if hits else ""))  # fmt: skip
+        lines.append(f"| {t} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def report(rows: Sequence[dict[str, Any]], curves: Curves) -> str:
+    """The plan's tables (Markdown) from the zoo's run rows and curves."""
+    rows = mean_mastered(rows, curves)
+    values = {m: _values(rows, m) for m in METRICS}
+    complete = _complete(values["final_mastered"])
+    missing = [row for row in ROWS if row not in complete]
+    families = {m: _family(values[m], complete) for m in METRICS}
+    n = len(families["final_mastered"])
+    lines = [f"Rows analysed: {len(complete)} of {len(ROWS)}"
+             + (f" (incomplete, not analysed: {', '.join(missing)})" if missing else "")
+             + f"; {n} comparisons per metric, Holm over each family. Cells: difference of means "
+             "(Holm p), bold where Holm p < 0.05.", "",
+             "Per teacher, over the analysed rows: mean rank of its final % mastered, and the rows "
+             "where it is significantly (Holm p < 0.05) above / below ALP-GMM and random:", ""]
+    lines += _summary(values["final_mastered"], families["final_mastered"], complete)
+    lines.append("")
+    for row in complete:
+        lines += _row_table(row, values, families)
+    lines += _ties(values["final_mastered"], families["final_mastered"])
+    return "\n".join(lines) + "\n"
