@@ -283,6 +283,14 @@ def point_mass_zoo_same() -> str:
                      read_data(DATA / "point_mass_zoo.csv"))  # fmt: skip
 
 
+def point_mass_sb3() -> str:
+    """docs/results/point_mass.md's SB3 cross-check (6 teachers x 5 seeds, half the budget): every
+    pair on every metric, Holm over the 15 pairs; no pair was named in advance."""
+    from spalp.experiments.point_mass_report import report
+
+    return report(read_data(DATA / "point_mass_sb3.csv"), primary=())
+
+
 def _ten_teachers() -> list[dict]:
     """The zoo's eight teachers and addendum 3's two neural ones, the same seeds 1020-1039."""
     return read_data(DATA / "point_mass_zoo.csv") + read_data(DATA / "point_mass_neural.csv")
@@ -395,6 +403,7 @@ FIGURES: dict[str, Callable[[], list[Path]]] = {
     "point_mass_jax_rerun": lambda: point_mass_teacher_figure("point_mass_jax_rerun",
                                                               "jax_rerun_curves.png"),
     "point_mass_zoo": lambda: point_mass_teacher_figure("point_mass_zoo", "zoo_curves.png"),
+    "point_mass_sb3": lambda: point_mass_teacher_figure("point_mass_sb3", "curves.png"),
     "point_mass_neural": lambda: point_mass_teacher_figure(("point_mass_zoo", "point_mass_neural"),
                                                            "ten_curves.png"),
 }
@@ -417,6 +426,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "point_mass_zoo": ("point_mass.md", point_mass_zoo),
     "point_mass_neural_primary": ("point_mass.md", point_mass_neural_primary),
     "point_mass_neural": ("point_mass.md", point_mass_neural),
+    "point_mass_sb3": ("point_mass.md", point_mass_sb3),
 }
 
 
@@ -424,7 +434,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
 #: While that file is absent *and* the document has no markers for the block, ``--check`` and
 #: ``--figures`` report it as pending and skip it; markers without the data, or the data without
 #: markers, are errors (a deleted data file cannot pass as pending).
-AWAITING: dict[str, str] = {"beyond": "beyond.csv"}
+AWAITING: dict[str, str] = {"beyond": "beyond.csv", "point_mass_sb3": "point_mass_sb3.csv"}
 
 
 def pending(name: str, text: str | None = None) -> bool:
