@@ -172,3 +172,18 @@ def test_equivalence_refuses_bad_settings(kwargs, message):
 
     with pytest.raises(ValueError, match=message):
         equivalence([1.0, 2.0], [1.0, 3.0], **kwargs)
+
+
+def test_mean_interval_is_scipys_bca_and_degenerate_samples_give_the_mean():
+    from scipy import stats as sps
+
+    from spalp.experiments.stats import mean_interval
+
+    v = [1.0, 2.5, 2.0, 7.0, 3.5, 0.5]
+    res = sps.bootstrap((np.array(v),), np.mean, n_resamples=10_000, method="BCa",
+                        random_state=np.random.default_rng(0))  # fmt: skip
+    assert mean_interval(v) == (res.confidence_interval.low, res.confidence_interval.high)
+    assert mean_interval([4.0, 4.0, 4.0]) == (4.0, 4.0)
+    assert mean_interval([2.0]) == (2.0, 2.0)
+    low, high = mean_interval(v, seed=1)
+    assert low < np.mean(v) < high

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from spalp.experiments.data import read_data, write_data
-from spalp.experiments.stats import compare_family, holm
+from spalp.experiments.stats import compare_family, holm, mean_interval
 from spalp.records import EVALUATION, TEACHER_STATE, find_runs, read_csv, read_json, read_run
 
 __all__ = ["NEURAL_PRIMARY", "PRIMARY", "SOLVED", "ZOO_PRIMARY", "collect", "primary_table",
@@ -107,16 +107,6 @@ def _groups(rows: list[dict[str, Any]], metric: str) -> dict[str, np.ndarray]:
     return {k: np.array(v) for k, v in out.items()}
 
 
-def _bca(values: np.ndarray) -> tuple[float, float]:
-    from scipy import stats
-
-    if values.size < 2 or np.ptp(values) == 0:
-        return float(values.mean()), float(values.mean())
-    res = stats.bootstrap((values,), np.mean, n_resamples=10_000, method="BCa",
-                          random_state=np.random.default_rng(0))  # fmt: skip
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
 def _teacher_table(rows: list[dict[str, Any]]) -> list[str]:
     lines = ["| teacher | n | final target return [95 % BCa] | mean target return [95 % BCa] | "
              "solved | mean target success % [95 % BCa] | final uniform return | final "
@@ -127,7 +117,7 @@ def _teacher_table(rows: list[dict[str, Any]]) -> list[str]:
         cells = []
         for metric in ("final_target_return", "mean_target_return", "mean_target_success"):
             v = groups[metric][teacher]
-            low, high = _bca(v)
+            low, high = mean_interval(v)
             cells.append(f"{v.mean():.2f} [{low:.2f}, {high:.2f}]")
         solved = groups["solved"][teacher]
         lines.append(

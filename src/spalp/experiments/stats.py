@@ -36,6 +36,7 @@ __all__ = [
     "equivalence",
     "holm",
     "max_group_p",
+    "mean_interval",
     "permutation_p",
     "quiet_precision_loss",
     "share_at",
@@ -145,6 +146,21 @@ def compare(
                 p = float(stats.ttest_ind(x, y, equal_var=False).pvalue)
     d = float(x.mean() - y.mean())
     return Comparison(int(x.size), int(y.size), d, low, high, p, p)
+
+
+def mean_interval(values: Sequence[float], *, n_resamples: int = 10_000, seed: int = 0
+                  ) -> tuple[float, float]:
+    """95 % BCa bootstrap interval ``(low, high)`` of the mean of one sample (``seed`` fixes the
+    resampling); a sample of one value, or of equal values, gives ``(mean, mean)``."""
+    from scipy import stats
+
+    v = np.asarray(values, dtype=np.float64)
+    if v.size < 2 or np.ptp(v) == 0:
+        return float(v.mean()), float(v.mean())
+    with quiet_precision_loss():
+        res = stats.bootstrap((v,), np.mean, n_resamples=n_resamples, method="BCa",
+                              random_state=np.random.default_rng(seed))  # fmt: skip
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
 def holm(p_values: Sequence[float]) -> list[float]:

@@ -17,7 +17,13 @@ from typing import Any
 import numpy as np
 
 from spalp.experiments.data import Curves
-from spalp.experiments.stats import Comparison, compare_family, permutation_p, share_at
+from spalp.experiments.stats import (
+    Comparison,
+    compare_family,
+    mean_interval,
+    permutation_p,
+    share_at,
+)
 
 __all__ = ["METRICS", "REFERENCES", "ROWS", "TEACHERS", "mean_mastered", "report"]
 
@@ -68,21 +74,8 @@ def _family(values: Values, rows: Sequence[str]) -> dict[str, Comparison]:
     return compare_family(pairs)
 
 
-def _bca(values: np.ndarray) -> tuple[float, float]:
-    from scipy import stats
-
-    from spalp.experiments.stats import quiet_precision_loss
-
-    if np.ptp(values) == 0:
-        return float(values[0]), float(values[0])
-    with quiet_precision_loss():
-        res = stats.bootstrap((values,), np.mean, n_resamples=10_000, method="BCa",
-                              random_state=np.random.default_rng(0))  # fmt: skip
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
 def _cell(v: np.ndarray) -> str:
-    low, high = _bca(v)
+    low, high = mean_interval(v)
     return f"{v.mean():.2f} ± {v.std(ddof=1) / np.sqrt(v.size):.2f} [{low:.1f}, {high:.1f}]"
 
 
