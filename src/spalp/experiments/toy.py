@@ -96,7 +96,15 @@ def run_toy(spec: RunSpec, run_dir: Path, *, progress: bool = False) -> dict[str
     write_csv(run_dir / CURVE, ["episode", "mastered"], curve)
     fit_log.flush()
     teacher.save(run_dir / TEACHER_STATE)
-    return _metrics(env, fit_log)
+    return {**_metrics(env, fit_log), **_teacher_metrics(teacher)}
+
+
+def _teacher_metrics(teacher: Teacher) -> dict[str, float]:
+    """The final teacher's finite :meth:`~spalp.teachers.Teacher.metrics` as ``teacher_<name>``
+    (descriptive: ADR's box, SPDL's KL to the target, GoalGAN's trainings, ...)."""
+    numbers = {k: v for k, v in teacher.metrics().items()
+               if not isinstance(v, bool) and isinstance(v, int | float)}  # fmt: skip
+    return {f"teacher_{k}": float(v) for k, v in numbers.items() if np.isfinite(v)}
 
 
 def _play(spec: RunSpec, env: HypercubeEnv, teacher: Teacher, progress: bool) -> list[tuple]:
