@@ -434,7 +434,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
 #: While that file is absent *and* the document has no markers for the block, ``--check`` and
 #: ``--figures`` report it as pending and skip it; markers without the data, or the data without
 #: markers, are errors (a deleted data file cannot pass as pending).
-AWAITING: dict[str, str] = {"beyond": "beyond.csv", "point_mass_sb3": "point_mass_sb3.csv"}
+AWAITING: dict[str, str] = {"point_mass_sb3": "point_mass_sb3.csv"}
 
 
 def pending(name: str, text: str | None = None) -> bool:

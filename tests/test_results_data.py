@@ -57,6 +57,17 @@ def test_splits_are_kept_apart(sweep, tmp_path):
     assert not (tmp_path / "t_curves.csv").exists()
 
 
+def test_sweep_data_keep_the_curves_of_the_splits_asked_for(sweep, tmp_path):
+    from spalp.experiments.data import read_curves, write_sweep_data
+
+    out, _ = sweep
+    write_sweep_data(tmp_path, "t", [("tuning", out), ("heldout", out)], curve_splits=("heldout",))
+    assert len(summaries(read_data(tmp_path / "t.csv"), "tuning")) == 8
+    assert {split for split, _ in read_curves(tmp_path / "t_curves.csv")} == {"heldout"}
+    write_sweep_data(tmp_path, "u", [("tuning", out), ("heldout", out)])
+    assert {split for split, _ in read_curves(tmp_path / "u_curves.csv")} == {"tuning", "heldout"}
+
+
 @pytest.mark.parametrize("name", ["", "../x", "a b", "a/b"])
 def test_bad_data_names_are_refused(tmp_path, name):
     with pytest.raises(ValueError, match="data name"):

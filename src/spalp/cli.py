@@ -67,14 +67,20 @@ def _print_table(summaries: list[dict[str, Any]], out: str | Path) -> None:
     print(table, end="")
 
 
-def _write_data(out: Path, name: str, splits: dict[str, Path] | None = None) -> list[Path]:
+def _write_data(
+    out: Path,
+    name: str,
+    splits: dict[str, Path] | None = None,
+    curves: tuple[str, ...] | None = None,
+) -> list[Path]:
     """``<out>/data/<name>.csv`` (one row per finished run) and ``<name>_curves.csv``: the
-    results as data (:mod:`spalp.experiments.data`); ``splits``: split -> sweep directory."""
+    results as data (:mod:`spalp.experiments.data`); ``splits``: split -> sweep directory;
+    ``curves``: the splits whose curves are kept (default: all)."""
     from spalp._paths import safe_dir
     from spalp.experiments.data import write_sweep_data
 
     sweeps = (splits or {"all": out}).items()
-    return write_sweep_data(safe_dir(out, out / "data"), name, sweeps)
+    return write_sweep_data(safe_dir(out, out / "data"), name, sweeps, curves)
 
 
 def _report_failures(result) -> int:
@@ -355,7 +361,10 @@ def _cmd_beyond(args: argparse.Namespace) -> int:
         print(f"spalp reproduce: error: {exc}", file=sys.stderr)
         return 1
     out = Path(args.out)
-    _write_data(out, "beyond", {"tuning": out / "tuning", "heldout": out / "heldout"})
+    # The held-out curves only: the figures draw them; the tuning runs' 1760 curves (7.7 MB) are
+    # in their run directories, and the protocol chooses on the final % mastered.
+    _write_data(out, "beyond", {"tuning": out / "tuning", "heldout": out / "heldout"},
+                curves=("heldout",))  # fmt: skip
     print(report.read_text(encoding="utf-8"), end="")
     print(f"report: {report}")
     if not args.no_plots:

@@ -129,17 +129,21 @@ def curve_rows(root: str | os.PathLike[str], split: str = "all") -> list[dict[st
 
 
 def write_sweep_data(
-    data_dir: str | os.PathLike[str], name: str, sweeps: Iterable[tuple[str, Path]]
+    data_dir: str | os.PathLike[str],
+    name: str,
+    sweeps: Iterable[tuple[str, Path]],
+    curve_splits: Sequence[str] | None = None,
 ) -> list[Path]:
     """:func:`write_data` of the finished runs of sweep folders, given as ``(split, folder)``
-    pairs (each folder holding ``runs/``): how a command leaves its results as data."""
+    pairs (each folder holding ``runs/``): how a command leaves its results as data.
+    ``curve_splits``: keep the curve points of these splits only (default: every split's)."""
     runs, curves = [], []
     for split, sweep in sweeps:
         if not (Path(sweep) / "runs").is_dir():
             raise ValueError(f"{sweep} is not a sweep folder (no runs/ in it)")
         more_runs, more_curves = sweep_rows(Path(sweep) / "runs", split)
         runs += more_runs
-        curves += more_curves
+        curves += more_curves if curve_splits is None or split in curve_splits else []
     return write_data(data_dir, name, runs, curves)
 
 
