@@ -31,7 +31,13 @@ from typing import Any
 import numpy as np
 
 from spalp.experiments.runs import RunSpec
-from spalp.experiments.stats import Comparison, compare_family, permutation_p, share_at
+from spalp.experiments.stats import (
+    Comparison,
+    compare_family,
+    mostly_tied,
+    permutation_p,
+    share_at,
+)
 from spalp.experiments.table1 import TOY_CONFIGS, env_label
 
 __all__ = [
@@ -204,14 +210,6 @@ def compare_heldout(
         if v != "alp-gmm" and (c, v) in values and (c, "alp-gmm") in values
     }  # fmt: skip
     return compare_family(pairs)
-
-
-def mostly_tied(a: Sequence[float], b: Sequence[float]) -> bool:
-    """Whether one value holds more than half of the pooled ``a`` and ``b``, not all of them
-    (e.g. most seeds at 100 %): where a bootstrap interval hangs on the few other values."""
-    _, counts = np.unique(np.concatenate([np.asarray(a, float), np.asarray(b, float)]),
-                          return_counts=True)  # fmt: skip
-    return len(counts) > 1 and 2 * counts.max() > counts.sum()
 
 
 def _mean_se(values: Sequence[float]) -> str:

@@ -37,6 +37,7 @@ __all__ = [
     "holm",
     "max_group_p",
     "mean_interval",
+    "mostly_tied",
     "permutation_p",
     "quiet_precision_loss",
     "share_at",
@@ -228,6 +229,14 @@ def permutation_p(a: Sequence[float], b: Sequence[float], *, max_splits: int = M
         sums = pooled[chunk].sum(axis=1)
         extreme += int(np.count_nonzero(np.abs(sums - centre) >= observed - tolerance))
     return extreme / splits
+
+
+def mostly_tied(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Whether one value holds more than half of the pooled ``a`` and ``b``, not all of them
+    (e.g. most seeds at 100 %): where a bootstrap interval hangs on the few other values."""
+    _, counts = np.unique(np.concatenate([np.asarray(a, float), np.asarray(b, float)]),
+                          return_counts=True)  # fmt: skip
+    return len(counts) > 1 and 2 * counts.max() > counts.sum()
 
 
 def share_at(values: Sequence[float], level: float = 100.0) -> tuple[int, int]:

@@ -43,6 +43,12 @@ def _corner(env: HypercubeEnv) -> tuple[list[float], list[float]]:
     return mean, std
 
 
+def _start(env: HypercubeEnv, mean_key: str, std_key: str) -> dict[str, Any]:
+    """The corner cube as a teacher's start Gaussian, under that teacher's option names."""
+    mean, std = _corner(env)
+    return {mean_key: mean, std_key: std}
+
+
 def _target(env: HypercubeEnv) -> dict[str, Any]:
     mean, std = _uniform_gaussian(env)
     return {"perf_lb": _mastery(env), "target_mean": mean, "target_std": std}
@@ -64,10 +70,9 @@ TOY_PROFILE: dict[str, Callable[[HypercubeEnv], dict[str, Any]]] = {
     "adr": lambda env: {"max_reward_thr": _mastery(env), "min_reward_thr": 0.0,
                         "init_task": _corner(env)[0]},
     "goal-gan": lambda env: {"success_threshold": _mastery(env), "use_pretrained_samples": True,
-                             "initial_mean": _corner(env)[0], "initial_std": _corner(env)[1]},
+                             **_start(env, "initial_mean", "initial_std")},
     "setter-solver": lambda env: {"success_threshold": _mastery(env)},
-    "spdl": lambda env: {**_target(env), "init_mean": _corner(env)[0],
-                         "init_std": _corner(env)[1]},
+    "spdl": lambda env: {**_target(env), **_start(env, "init_mean", "init_std")},
     "currot": _target,
 }  # fmt: skip
 

@@ -21,6 +21,7 @@ from spalp.experiments.stats import (
     Comparison,
     compare_family,
     mean_interval,
+    mostly_tied,
     permutation_p,
     share_at,
 )
@@ -104,8 +105,7 @@ def _ties(values: Values, family: dict[str, Comparison]) -> list[str]:
         row, pair = name.split(" | ")
         t, ref = pair.split(" - ")
         a, b = values[(row, t)], values[(row, ref)]
-        _, counts = np.unique(np.concatenate([a, b]), return_counts=True)
-        if len(counts) > 1 and 2 * counts.max() > counts.sum():
+        if mostly_tied(a, b):
             (ka, na), (kb, nb) = share_at(a), share_at(b)
             lines.append(f"| {row} | {t} - {ref} | {c.difference:+.2f} | {ka}/{na} | {kb}/{nb} "
                          f"| {permutation_p(a, b):.3g} |")  # fmt: skip
@@ -131,12 +131,12 @@ def _summary(values: Values, family: dict[str, Comparison], rows: Sequence[str])
     for t in TEACHERS:
         cells = [f"{np.mean(ranks[t]):.1f}"]
         for ref in REFERENCES:
+            found = {row: family[f"{row} | {t} - {ref}"] for row in rows} if t != ref else {}
             for sign in (1, -1):
-                hits = [row for row in rows if t != ref
-                        and family[f"{row} | {t} - {ref}"].p_holm < 0.05
-                        and sign * family[f"{row} | {t} - {ref}"].difference > 0]  # fmt: skip
-                cells.append("" if t == ref else f"{len(hits)}" + (f" ({', '.join(hits)})"
-                                                                   if hits else ""))  # fmt: skip
+                hits = [row for row, c in found.items() if c.p_holm < 0.05
+                        and sign * c.difference > 0]  # fmt: skip
+                listed = f" ({', '.join(hits)})" if hits else ""
+                cells.append(f"{len(hits)}{listed}" if t != ref else "")
         lines.append(f"| {t} | " + " | ".join(cells) + " |")
     return lines
 
