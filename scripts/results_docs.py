@@ -179,6 +179,23 @@ EQUIVALENCE_MARGIN = 0.5
 STUDENTS = ("sb3-ppo", "jax-ppo-bootstrap", "jax-ppo")
 
 
+def toy_zoo() -> str:
+    """docs/results/toy_zoo.md's tables, as its plan fixes them (spalp.experiments.toy_zoo)."""
+    from spalp.experiments.data import read_curves
+    from spalp.experiments.toy_zoo import report
+
+    return report(read_data(DATA / "toy_zoo.csv"), read_curves(DATA / "toy_zoo_curves.csv"))
+
+
+def toy_zoo_figure() -> list[Path]:
+    """docs/results/toy/zoo_curves.png: % mastered of every teacher on every row, from the data."""
+    from spalp.experiments.data import read_curves, records
+    from spalp.plots import plot_curves
+
+    runs = records(read_data(DATA / "toy_zoo.csv"), read_curves(DATA / "toy_zoo_curves.csv"))
+    return [plot_curves(runs, DOCS / "toy" / "zoo_curves.png")]
+
+
 #: The command that made the runs of docs/results/beyond.md (its report names it).
 BEYOND_COMMAND = "spalp reproduce beyond --out runs/beyond-harder --jobs 2"
 
@@ -398,6 +415,7 @@ def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
 FIGURES: dict[str, Callable[[], list[Path]]] = {
     "table1": table1_figures,
     "beyond": beyond_figures,
+    "toy_zoo": toy_zoo_figure,
     "point_mass_equivalence": point_mass_equivalence_figure,
     "point_mass_jax": lambda: point_mass_teacher_figure("point_mass_jax", "jax_curves.png"),
     "point_mass_jax_rerun": lambda: point_mass_teacher_figure("point_mass_jax_rerun",
@@ -415,6 +433,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "harder_toy": ("harder_toy.md", harder_toy),
     "toy_baselines": ("toy_baselines.md", toy_baselines),
     "beyond": ("beyond.md", beyond),
+    "toy_zoo": ("toy_zoo.md", toy_zoo),
     "walker": ("README.md", walker),
     "ball": ("README.md", ball),
     "point_mass_jax": ("point_mass.md", point_mass_jax),
@@ -434,7 +453,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
 #: While that file is absent *and* the document has no markers for the block, ``--check`` and
 #: ``--figures`` report it as pending and skip it; markers without the data, or the data without
 #: markers, are errors (a deleted data file cannot pass as pending).
-AWAITING: dict[str, str] = {"point_mass_sb3": "point_mass_sb3.csv"}
+AWAITING: dict[str, str] = {"point_mass_sb3": "point_mass_sb3.csv", "toy_zoo": "toy_zoo.csv"}
 
 
 def pending(name: str, text: str | None = None) -> bool:
