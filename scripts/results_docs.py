@@ -187,6 +187,15 @@ def toy_zoo() -> str:
     return report(read_data(DATA / "toy_zoo.csv"), read_curves(DATA / "toy_zoo_curves.csv"))
 
 
+def toy_zoo_wall() -> str:
+    """docs/results/toy_zoo.md's wall times per teacher (data/toy_zoo_wall.csv: this machine's
+    measurement, not a result a rerun reproduces)."""
+    from spalp.experiments.data import read_wall_times
+    from spalp.experiments.toy_zoo import wall_table
+
+    return wall_table(read_wall_times(DATA / "toy_zoo_wall.csv"))
+
+
 def toy_zoo_figure() -> list[Path]:
     """docs/results/toy/zoo_curves.png: % mastered of every teacher on every row, from the data."""
     from spalp.experiments.data import read_curves, records
@@ -434,6 +443,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "toy_baselines": ("toy_baselines.md", toy_baselines),
     "beyond": ("beyond.md", beyond),
     "toy_zoo": ("toy_zoo.md", toy_zoo),
+    "toy_zoo_wall": ("toy_zoo.md", toy_zoo_wall),
     "walker": ("README.md", walker),
     "ball": ("README.md", ball),
     "point_mass_jax": ("point_mass.md", point_mass_jax),
@@ -453,7 +463,8 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
 #: While that file is absent *and* the document has no markers for the block, ``--check`` and
 #: ``--figures`` report it as pending and skip it; markers without the data, or the data without
 #: markers, are errors (a deleted data file cannot pass as pending).
-AWAITING: dict[str, str] = {"point_mass_sb3": "point_mass_sb3.csv", "toy_zoo": "toy_zoo.csv"}
+AWAITING: dict[str, str] = {"point_mass_sb3": "point_mass_sb3.csv", "toy_zoo": "toy_zoo.csv",
+                            "toy_zoo_wall": "toy_zoo_wall.csv"}
 
 
 def pending(name: str, text: str | None = None) -> bool:
@@ -484,10 +495,12 @@ def regenerate(name: str, text: str) -> str:
 
 
 def collect(name: str, sweeps: list[Path]) -> list[Path]:
-    """``data/<name>.csv`` (and its curves) from the finished runs of several sweep folders."""
-    from spalp.experiments.data import write_sweep_data
+    """``data/<name>.csv`` (and its curves), and the runs' wall times ``data/<name>_wall.csv``,
+    from the finished runs of several sweep folders."""
+    from spalp.experiments.data import write_sweep_data, write_wall_times
 
-    return write_sweep_data(DATA, name, [("all", sweep) for sweep in sweeps])
+    written = write_sweep_data(DATA, name, [("all", sweep) for sweep in sweeps])
+    return [*written, write_wall_times(DATA, name, sweeps)]
 
 
 def _shown(path: Path) -> Path:

@@ -127,3 +127,42 @@ def test_a_damaged_curves_file_is_named(tmp_path):
     bad.write_text("run,split,x,metric,value\nr,all,zero,mastered,1\n")
     with pytest.raises(ValueError, match="line 2"):
         read_curves(bad)
+
+
+def test_wall_times_are_kept_apart_from_the_run_table(sweep, tmp_path):
+    from spalp.experiments.data import read_wall_times, write_wall_times
+
+    out, original = sweep
+    path = write_wall_times(tmp_path, "t", [out])
+    assert path == tmp_path / "t_wall.csv"
+    rows = read_wall_times(path)
+    assert len(rows) == len(original) == 8
+    walls = sorted(s["wall_seconds"] for s in original)
+    assert sorted(r["wall_seconds"] for r in rows) == walls  # the same bits
+    assert {r["teacher"] for r in rows} == {"random", "alp-gmm", "spalp(rb=-0.3)", "spalp(rb=-0.4)"}
+    assert all(isinstance(r["seed"], int) for r in rows)
+
+
+def test_wall_times_refuse_a_folder_that_is_not_a_sweep_and_bad_names(tmp_path):
+    from spalp.experiments.data import write_wall_times
+
+    with pytest.raises(ValueError, match="not a sweep folder"):
+        write_wall_times(tmp_path, "t", [tmp_path])
+    with pytest.raises(ValueError, match="data name"):
+        write_wall_times(tmp_path, "../t", [])
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [("run,teacher\nx,y\n", "not a wall-time table"),
+     ("run,env,teacher,seed,wall_seconds\na,e,t,1,nan\n", "line 2.*finite"),
+     ("run,env,teacher,seed,wall_seconds\na,e,t,1,-3\n", "line 2.*>= 0"),
+     ("run,env,teacher,seed,wall_seconds\na,e,t,one,3\n", "line 2")],
+)  # fmt: skip
+def test_a_damaged_wall_time_table_names_the_file_and_line(tmp_path, text, match):
+    from spalp.experiments.data import read_wall_times
+
+    bad = tmp_path / "t_wall.csv"
+    bad.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        read_wall_times(bad)

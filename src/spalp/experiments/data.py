@@ -36,17 +36,20 @@ from spalp.records import CURVE, RunRecord, find_runs, read_csv, read_run
 __all__ = [
     "RUN_COLUMNS",
     "SPLITS",
+    "WALL_COLUMNS",
     "DataRecord",
     "curve_rows",
     "evaluation_rows",
     "read_curves",
     "read_data",
+    "read_wall_times",
     "records",
     "run_rows",
     "summaries",
     "sweep_rows",
     "write_data",
     "write_sweep_data",
+    "write_wall_times",
 ]
 
 #: The fixed columns of a run table, before its metrics.
@@ -57,6 +60,8 @@ SPLITS = ("all", "tuning", "heldout")
 #: Summary keys that are not metrics (already columns, or not reproducible: the wall time).
 _NOT_METRICS = {"episodes", "seed", "kind", "teacher", "labels", "wall_seconds", "algo"}
 _CURVE_COLUMNS = ("run", "split", "x", "metric", "value")
+#: The columns of a wall-time table (:func:`write_wall_times`).
+WALL_COLUMNS = ("run", "env", "teacher", "seed", "wall_seconds")
 
 
 def _canonical(value: Any) -> str:
@@ -147,6 +152,52 @@ def write_sweep_data(
     return write_data(data_dir, name, runs, curves)
 
 
+def write_wall_times(data_dir: str | os.PathLike[str], name: str, sweeps: Iterable[Path]) -> Path:
+    """``<data_dir>/<name>_wall.csv``: the wall time of every finished run of sweep folders
+    (columns :data:`WALL_COLUMNS`, ``run`` relative to its folder's ``runs/``, sorted by ``env``
+    and ``run``). Kept apart from the run table: a measurement of one machine, not a result a
+    rerun reproduces; a run without a finite ``wall_seconds`` is left out."""
+    _check_name(name)
+    rows = []
+    for sweep in sweeps:
+        root = Path(sweep) / "runs"
+        if not root.is_dir():
+            raise ValueError(f"{sweep} is not a sweep folder (no runs/ in it)")
+        for path, record in _finished(root, "all"):
+            wall = record.summary.get("wall_seconds")
+            if isinstance(wall, int | float) and not isinstance(wall, bool) and math.isfinite(wall):
+                rows.append({"run": path.relative_to(root).as_posix(), "env": record.env,
+                             "teacher": record.teacher, "seed": record.seed,
+                             "wall_seconds": float(wall)})  # fmt: skip
+    rows.sort(key=lambda r: (r["env"], r["run"]))
+    return atomic_write_text(Path(data_dir) / f"{name}_wall.csv", _csv_text(WALL_COLUMNS, rows))
+
+
+def read_wall_times(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The rows of a wall-time table (:func:`write_wall_times`); ``ValueError`` naming the file
+    and line when it is not one."""
+    path = Path(path)
+    with path.open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        if tuple(reader.fieldnames or ()) != WALL_COLUMNS:
+            raise ValueError(f"{path} is not a wall-time table: its header must be {WALL_COLUMNS}")
+        rows = []
+        for line, raw in enumerate(reader, start=2):
+            try:
+                wall = float(raw["wall_seconds"])
+                if not math.isfinite(wall) or wall < 0:
+                    raise ValueError(f"wall_seconds must be a finite number >= 0, got {wall}")
+                rows.append({**raw, "seed": int(raw["seed"]), "wall_seconds": wall})
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{path} line {line}: {exc}") from None
+    return rows
+
+
+def _check_name(name: str) -> None:
+    if not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise ValueError(f"data name must be letters, digits, '-' or '_', got {name!r}")
+
+
 def _cell(value: Any) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
@@ -171,8 +222,7 @@ def write_data(
     Rows are sorted by ``(split, run)`` so that the files do not depend on the order the runs
     finished in; metric columns are the sorted union of the rows' metrics.
     """
-    if not name or not all(c.isalnum() or c in "-_" for c in name):
-        raise ValueError(f"data name must be letters, digits, '-' or '_', got {name!r}")
+    _check_name(name)
     data_dir = Path(data_dir)
     metrics = sorted({k for r in runs for k in r} - set(RUN_COLUMNS))
     ordered = sorted(runs, key=lambda r: (r["split"], r["run"]))
