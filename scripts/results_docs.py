@@ -190,10 +190,11 @@ def toy_zoo() -> str:
 def toy_zoo_wall() -> str:
     """docs/results/toy_zoo.md's wall times per teacher (data/toy_zoo_wall.csv: this machine's
     measurement, not a result a rerun reproduces)."""
-    from spalp.experiments.data import read_wall_times
-    from spalp.experiments.toy_zoo import wall_table
+    from spalp.experiments.data import read_wall_times, wall_table
+    from spalp.experiments.toy_zoo import TEACHERS
 
-    return wall_table(read_wall_times(DATA / "toy_zoo_wall.csv"))
+    table = wall_table(read_wall_times(DATA / "toy_zoo_wall.csv"), TEACHERS, (40_000, "episode"))
+    return table + "(One core per run; two runs at a time.)\n"
 
 
 def toy_zoo_figure() -> list[Path]:
@@ -317,6 +318,24 @@ def point_mass_sb3() -> str:
     return report(read_data(DATA / "point_mass_sb3.csv"), primary=())
 
 
+def point_mass_sb3_runs() -> str:
+    """The SB3 cross-check's 30 runs, one line each (the solving runs, SPDL's final
+    distributions)."""
+    from spalp.experiments.data import read_curves
+    from spalp.experiments.point_mass_report import run_table
+
+    curves = read_curves(DATA / "point_mass_sb3_curves.csv", "target_success")
+    return "\n".join(run_table(read_data(DATA / "point_mass_sb3.csv"), curves)) + "\n"
+
+
+def point_mass_sb3_wall() -> str:
+    """The SB3 cross-check's wall times per teacher (data/point_mass_sb3_wall.csv)."""
+    from spalp.experiments.data import read_wall_times, wall_table
+
+    rows = read_wall_times(DATA / "point_mass_sb3_wall.csv")
+    return wall_table(rows)
+
+
 def _ten_teachers() -> list[dict]:
     """The zoo's eight teachers and addendum 3's two neural ones, the same seeds 1020-1039."""
     return read_data(DATA / "point_mass_zoo.csv") + read_data(DATA / "point_mass_neural.csv")
@@ -400,8 +419,9 @@ def point_mass_teacher_figure(data: str | tuple[str, ...], png: str) -> list[Pat
 
 def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
     """``data/<name>.csv`` from ``LABEL=DIR`` pairs of point-mass run folders (``DIR/runs``);
-    each run's ``env`` column is its folder's label (the student)."""
-    from spalp.experiments.data import write_data
+    each run's ``env`` column is its folder's label (the student); and the runs' wall times,
+    ``data/<name>_wall.csv``."""
+    from spalp.experiments.data import write_data, write_wall_times
     from spalp.experiments.point_mass_report import collect as collect_runs
 
     runs, curves = [], []
@@ -416,7 +436,8 @@ def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
             point["run"] = f"{label}/{point['run']}"
         runs += more
         curves += points
-    return write_data(DATA, name, runs, curves)
+    folders = [Path(item.partition("=")[2]) for item in labelled]
+    return [*write_data(DATA, name, runs, curves), write_wall_times(DATA, name, folders)]
 
 
 #: The figures the documents show, drawn from the same data by ``--figures`` (``make results``);
@@ -456,6 +477,8 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "point_mass_neural_primary": ("point_mass.md", point_mass_neural_primary),
     "point_mass_neural": ("point_mass.md", point_mass_neural),
     "point_mass_sb3": ("point_mass.md", point_mass_sb3),
+    "point_mass_sb3_runs": ("point_mass.md", point_mass_sb3_runs),
+    "point_mass_sb3_wall": ("point_mass.md", point_mass_sb3_wall),
 }
 
 
@@ -463,7 +486,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
 #: While that file is absent *and* the document has no markers for the block, ``--check`` and
 #: ``--figures`` report it as pending and skip it; markers without the data, or the data without
 #: markers, are errors (a deleted data file cannot pass as pending).
-AWAITING: dict[str, str] = {"point_mass_sb3": "point_mass_sb3.csv", "toy_zoo": "toy_zoo.csv",
+AWAITING: dict[str, str] = {"toy_zoo": "toy_zoo.csv",
                             "toy_zoo_wall": "toy_zoo_wall.csv"}
 
 

@@ -81,3 +81,33 @@ def test_no_solving_run_is_said(script, tmp_path):
     out = tmp_path / "report"
     assert script.main([str(tmp_path), "--out", str(out), "--no-plot"]) == 0
     assert "No run solves the target." in (out / "report.md").read_text()
+
+
+def test_collect_reads_an_sb3_runs_teacher_from_its_last_checkpoint(tmp_path):
+    from spalp.experiments.data import read_curves, write_data
+    from spalp.experiments.point_mass_report import collect, run_table
+
+    _run(tmp_path, "random", 0, [[20, 0, 50, 0.6, 6.5], [40, 0, 60, 0.7, 7.0]])
+    _run(tmp_path, "spdl", 1, [[20, 40, 12, 4.0, 6.0], [40, 30, 14, 3.1, 6.1]])
+    ckpt = tmp_path / "runs" / "spdl-1" / "train" / "checkpoints"
+    write_json(ckpt / "state_40.json", {"step": 40, "teacher_episodes": 0,
+                                        "model": "teacher_40.npz", "teacher": "teacher_40.npz"})
+    write_json(ckpt / "latest.json", {"step": 40, "state": "state_40.json"})
+    rows, points = collect(tmp_path)
+    spdl = next(r for r in rows if r["teacher_name"] == "spdl")
+    assert spdl["teacher_mean_gate_position"] == pytest.approx(0.0)  # the initial distribution
+    assert spdl["teacher_kl_to_target"] > 0
+    assert not any(k.startswith("teacher_") and k not in ("teacher_name", "teacher_options")
+                   for k in next(r for r in rows if r["teacher_name"] == "random"))
+    write_data(tmp_path / "data", "pm", rows, points)
+    table = run_table(rows, read_curves(tmp_path / "data" / "pm_curves.csv", "target_success"))
+    assert table[2] == "| random | 0 | 0.70 | 0 | 0 | 60 | - | - | - | - |"
+    assert table[3].startswith("| spdl | 1 | 3.10 | 30 | 40 | 14 | 0 | 4.25 |")  # highest: 40
+
+
+def test_an_sb3_run_without_a_complete_checkpoint_has_no_teacher_metrics(tmp_path):
+    from spalp.experiments.point_mass_report import collect
+
+    _run(tmp_path, "spdl", 0, [[40, 0, 15, 0.6, 6.0]])  # a teacher file, no latest.json
+    (row,), _ = collect(tmp_path)
+    assert "teacher_kl_to_target" not in row

@@ -166,3 +166,21 @@ def test_a_damaged_wall_time_table_names_the_file_and_line(tmp_path, text, match
     bad.write_text(text)
     with pytest.raises(ValueError, match=match):
         read_wall_times(bad)
+
+
+def test_the_wall_table_gives_per_teacher_medians_and_totals():
+    from spalp.experiments.data import wall_table
+
+    rows = [{"teacher": t, "wall_seconds": w, "env": "d2c20", "run": f"{t}{i}", "seed": i}
+            for t, ws in (("setter-solver", (200.0, 240.0, 220.0)), ("random", (1.0, 3.0)),
+                          ("poet", (7.2,)))
+            for i, w in enumerate(ws)]  # fmt: skip
+    lines = wall_table(rows, ("random", "setter-solver"), (40_000, "episode")).splitlines()
+    assert lines[0] == ("| teacher | runs | median s / run | range s | ms / episode (median) "
+                        "| total h |")  # fmt: skip
+    assert lines[2] == "| random | 2 | 2.0 | 1.0-3.0 | 0.050 | 0.00 |"
+    assert lines[3] == "| setter-solver | 3 | 220.0 | 200.0-240.0 | 5.500 | 0.18 |"
+    assert lines[4].startswith("| poet | 1 |")  # a teacher not in the order comes last
+    assert lines[-1] == "All 6 runs: 0.19 h of wall time."
+    plain = wall_table(rows).splitlines()
+    assert plain[1] == "|---|---:|---:|---|---:|" and plain[2].startswith("| poet |")

@@ -88,16 +88,3 @@ def test_holm_is_over_the_whole_family():
     family = toy_zoo._family(values, ROWS)
     assert [c.p_holm for c in family.values()] == holm([c.p for c in family.values()])
 
-
-def test_the_wall_table_gives_per_teacher_medians_and_totals():
-    from spalp.experiments.toy_zoo import wall_table
-
-    rows = [{"teacher": t, "wall_seconds": w, "env": "d2c20", "run": f"{t}{i}", "seed": i}
-            for t, ws in (("setter-solver", (200.0, 240.0, 220.0)), ("random", (1.0, 3.0)),
-                          ("poet", (7.2,)))
-            for i, w in enumerate(ws)]  # fmt: skip
-    lines = wall_table(rows, episodes=40_000).splitlines()
-    assert lines[2] == "| random | 2 | 2.0 | 1.0-3.0 | 0.050 | 0.00 |"
-    assert lines[3] == "| setter-solver | 3 | 220.0 | 200.0-240.0 | 5.500 | 0.18 |"
-    assert lines[4].startswith("| poet | 1 |")  # a teacher outside the plan comes last
-    assert lines[-1].startswith("All 6 runs: 0.19 h")

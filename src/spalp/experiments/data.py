@@ -47,6 +47,7 @@ __all__ = [
     "run_rows",
     "summaries",
     "sweep_rows",
+    "wall_table",
     "write_data",
     "write_sweep_data",
     "write_wall_times",
@@ -191,6 +192,30 @@ def read_wall_times(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{path} line {line}: {exc}") from None
     return rows
+
+
+def wall_table(
+    rows: Sequence[dict[str, Any]], order: Sequence[str] = (), per: tuple[int, str] | None = None
+) -> str:
+    """The wall times of :func:`read_wall_times` rows per teacher (Markdown): runs, median and
+    range of seconds per run, the total in hours; teachers in ``order``, then the others sorted.
+    ``per=(n, unit)`` adds the median's milliseconds per ``unit``, for runs of ``n`` units."""
+    by: dict[str, list[float]] = {}
+    for row in rows:
+        by.setdefault(row["teacher"], []).append(row["wall_seconds"])
+    teachers = [t for t in order if t in by] + sorted(set(by) - set(order))
+    head = "| teacher | runs | median s / run | range s |"
+    head += f" ms / {per[1]} (median) |" if per else ""
+    lines = [head + " total h |", "|---|---:|---:|---|" + ("---:|" if per else "") + "---:|"]
+    for teacher in teachers:
+        w = np.array(by[teacher])
+        median = float(np.median(w))
+        cells = [teacher, str(w.size), f"{median:.1f}", f"{w.min():.1f}-{w.max():.1f}"]
+        cells += [f"{1000 * median / per[0]:.3f}"] if per else []
+        lines.append("| " + " | ".join([*cells, f"{w.sum() / 3600:.2f}"]) + " |")
+    total = sum(sum(v) for v in by.values()) / 3600
+    lines += ["", f"All {sum(map(len, by.values()))} runs: {total:.2f} h of wall time."]
+    return "\n".join(lines) + "\n"
 
 
 def _check_name(name: str) -> None:

@@ -10,7 +10,8 @@ so ``scripts/results_docs.py`` regenerates them from the committed CSV. The metr
   likewise on the uniform set;
 - ``mean_target_return`` / ``mean_target_success``: the mean over all evaluations;
 - ``solved``: 1.0 when ``final_target_success >= 50`` (%), else 0.0;
-- ``teacher_<name>``: the final teacher's metrics (descriptive, not tested: SPDL's
+- ``teacher_<name>``: the final teacher's metrics (an SB3 run's teacher: that of its last
+  complete checkpoint; descriptive, not tested: SPDL's
   ``teacher_kl_to_target`` and ``teacher_alpha``, the ALP teachers' ``teacher_n_fits``, ...).
 """
 
@@ -25,10 +26,18 @@ import numpy as np
 
 from spalp.experiments.data import read_data, write_data
 from spalp.experiments.stats import compare_family, holm, mean_interval
-from spalp.records import EVALUATION, TEACHER_STATE, find_runs, read_csv, read_json, read_run
+from spalp.records import (
+    CHECKPOINTS,
+    EVALUATION,
+    TEACHER_STATE,
+    find_runs,
+    read_csv,
+    read_json,
+    read_run,
+)
 
 __all__ = ["NEURAL_PRIMARY", "PRIMARY", "SOLVED", "ZOO_PRIMARY", "collect", "primary_table",
-           "replication", "report", "same_runs", "write_outputs"]
+           "replication", "report", "run_table", "same_runs", "write_outputs"]
 
 #: A run solves the target gate when its final target success rate (%) is at least this.
 SOLVED = 50.0
@@ -80,8 +89,10 @@ def _teacher_metrics(path: Path) -> dict[str, float]:
     from spalp.teachers import Teacher
 
     state = path / TEACHER_STATE
-    if not state.is_file():  # SB3 runs keep the teacher in their checkpoints only
-        return {}
+    if not state.is_file():  # an SB3 run keeps its teacher in its checkpoints only
+        state = _checkpointed_teacher(path / "train" / CHECKPOINTS)
+        if state is None:
+            return {}
     metrics = Teacher.load(state).metrics()
     return {f"teacher_{k}": float(v) for k, v in metrics.items() if np.isfinite(v)}
 
@@ -98,6 +109,15 @@ def collect(out: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     if not rows:
         raise ValueError(f"no finished point-mass run under {root}")
     return rows, curves
+
+
+def _checkpointed_teacher(save_dir: Path) -> Path | None:
+    """The teacher file of the last complete checkpoint in ``save_dir`` (an SB3 run's final
+    teacher), ``None`` without one."""
+    from spalp.rl.checkpoints import latest_checkpoint
+
+    latest = latest_checkpoint(save_dir) if save_dir.is_dir() else None
+    return None if latest is None else Path(latest["teacher"])
 
 
 def _groups(rows: list[dict[str, Any]], metric: str) -> dict[str, np.ndarray]:
@@ -208,6 +228,29 @@ def _described(rows: list[dict[str, Any]]) -> list[str]:
             if v.size:
                 lines.append(f"| {teacher} | {key[8:]} | {np.median(v):.3g} "
                              f"[{v.min():.3g}, {v.max():.3g}] |")  # fmt: skip
+    return lines
+
+
+#: The final teacher's metrics :func:`run_table` shows per run, where a run has them.
+RUN_TEACHER = ("teacher_mean_gate_position", "teacher_mean_gate_width", "teacher_kl_to_target",
+               "teacher_alpha")  # fmt: skip
+
+
+def run_table(rows: list[dict[str, Any]], curves: dict) -> list[str]:
+    """Every run, by teacher and seed: final target return and success (%), the highest target
+    success (%) at any evaluation (from ``curves``, :func:`spalp.experiments.data.read_curves`
+    of the ``target_success`` metric), final uniform success (%) and the final teacher's
+    :data:`RUN_TEACHER` metrics (``-`` where a teacher has none)."""
+    lines = ["| teacher | seed | final target return | final target success % | highest target "
+             "success % | final uniform success % | gate position | gate width | KL to target "
+             "| alpha (SPDL: KL weight; SPALP: squashing a) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for r in sorted(rows, key=lambda r: (r["teacher_name"], int(r["seed"]))):
+        _, success = curves[(r["split"], r["run"])]
+        extra = [f"{r[k]:.3g}" if k in r else "-" for k in RUN_TEACHER]
+        lines.append(f"| {r['teacher_name']} | {r['seed']} | {r['final_target_return']:.2f} | "
+                     f"{r['final_target_success']:.0f} | {success.max():.0f} | "
+                     f"{r['final_uniform_success']:.0f} | {' | '.join(extra)} |")  # fmt: skip
     return lines
 
 

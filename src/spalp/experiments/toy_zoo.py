@@ -26,7 +26,7 @@ from spalp.experiments.stats import (
     share_at,
 )
 
-__all__ = ["METRICS", "REFERENCES", "ROWS", "TEACHERS", "mean_mastered", "report", "wall_table"]
+__all__ = ["METRICS", "REFERENCES", "ROWS", "TEACHERS", "mean_mastered", "report"]
 
 #: The plan's rows, in its order.
 ROWS = ("d2-linear-notl", "d2-linear-tl", "d2-sigmoid-notl", "d2-sigmoid-tl", "d3-linear-notl",
@@ -162,23 +162,3 @@ def report(rows: Sequence[dict[str, Any]], curves: Curves) -> str:
     lines += _ties(values["final_mastered"], families["final_mastered"])
     return "\n".join(lines) + "\n"
 
-
-def wall_table(rows: Sequence[dict[str, Any]], episodes: int = 40_000) -> str:
-    """The wall time of the runs per teacher (rows of :func:`spalp.experiments.data.
-    read_wall_times`): runs, median and range of seconds per run, ms per episode at the median
-    (``episodes`` per run) and the total in hours, in the plan's teacher order (others after)."""
-    by: dict[str, list[float]] = {}
-    for row in rows:
-        by.setdefault(row["teacher"], []).append(row["wall_seconds"])
-    order = [t for t in TEACHERS if t in by] + sorted(set(by) - set(TEACHERS))
-    lines = ["| teacher | runs | median s / run | range s | ms / episode (median) | total h |",
-             "|---|---:|---:|---|---:|---:|"]  # fmt: skip
-    for teacher in order:
-        w = np.array(by[teacher])
-        median = float(np.median(w))
-        lines.append(f"| {teacher} | {w.size} | {median:.1f} | {w.min():.1f}-{w.max():.1f} "
-                     f"| {1000 * median / episodes:.3f} | {w.sum() / 3600:.2f} |")  # fmt: skip
-    total = sum(sum(v) for v in by.values()) / 3600
-    lines += ["", f"All {sum(map(len, by.values()))} runs: {total:.2f} h of wall time "
-              "(one core each; runs shared the machine two at a time)."]  # fmt: skip
-    return "\n".join(lines) + "\n"
