@@ -100,6 +100,7 @@ nav:
       - Beyond the paper: results/beyond.md
       - Point mass: results/point_mass.md
       - Point mass plan: results/point_mass_plan.md
+      - Toy zoo: results/toy_zoo.md
       - Toy zoo plan: results/toy_zoo_plan.md
   - API reference:
       - spalp.teachers: api/teachers.md
