@@ -424,19 +424,19 @@ def collect_point_mass(name: str, labelled: list[str]) -> list[Path]:
     from spalp.experiments.data import write_data, write_wall_times
     from spalp.experiments.point_mass_report import collect as collect_runs
 
-    runs, curves = [], []
+    runs, curves, folders = [], [], []
     for item in labelled:
         label, sep, folder = item.partition("=")
         if not sep or not label:
             raise SystemExit(f"--collect-point-mass: expected LABEL=DIR, got {item!r}")
-        more, points = collect_runs(Path(folder))
+        folders.append(Path(folder))
+        more, points = collect_runs(folders[-1])
         for row in more:
             row["env"], row["run"] = label, f"{label}/{row['run']}"
         for point in points:
             point["run"] = f"{label}/{point['run']}"
         runs += more
         curves += points
-    folders = [Path(item.partition("=")[2]) for item in labelled]
     return [*write_data(DATA, name, runs, curves), write_wall_times(DATA, name, folders)]
 
 

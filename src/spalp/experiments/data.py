@@ -145,9 +145,7 @@ def write_sweep_data(
     ``curve_splits``: keep the curve points of these splits only (default: every split's)."""
     runs, curves = [], []
     for split, sweep in sweeps:
-        if not (Path(sweep) / "runs").is_dir():
-            raise ValueError(f"{sweep} is not a sweep folder (no runs/ in it)")
-        more_runs, more_curves = sweep_rows(Path(sweep) / "runs", split)
+        more_runs, more_curves = sweep_rows(_runs_dir(sweep), split)
         runs += more_runs
         curves += more_curves if curve_splits is None or split in curve_splits else []
     return write_data(data_dir, name, runs, curves)
@@ -161,9 +159,7 @@ def write_wall_times(data_dir: str | os.PathLike[str], name: str, sweeps: Iterab
     _check_name(name)
     rows = []
     for sweep in sweeps:
-        root = Path(sweep) / "runs"
-        if not root.is_dir():
-            raise ValueError(f"{sweep} is not a sweep folder (no runs/ in it)")
+        root = _runs_dir(sweep)
         for path, record in _finished(root, "all"):
             wall = record.summary.get("wall_seconds")
             if isinstance(wall, int | float) and not isinstance(wall, bool) and math.isfinite(wall):
@@ -216,6 +212,14 @@ def wall_table(
     total = sum(sum(v) for v in by.values()) / 3600
     lines += ["", f"All {sum(map(len, by.values()))} runs: {total:.2f} h of wall time."]
     return "\n".join(lines) + "\n"
+
+
+def _runs_dir(sweep: str | os.PathLike[str]) -> Path:
+    """A sweep folder's ``runs/``; ``ValueError`` when it has none."""
+    root = Path(sweep) / "runs"
+    if not root.is_dir():
+        raise ValueError(f"{sweep} is not a sweep folder (no runs/ in it)")
+    return root
 
 
 def _check_name(name: str) -> None:

@@ -161,4 +161,3 @@ def report(rows: Sequence[dict[str, Any]], curves: Curves) -> str:
         lines += _row_table(row, values, families)
     lines += _ties(values["final_mastered"], families["final_mastered"])
     return "\n".join(lines) + "\n"
-
