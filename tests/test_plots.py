@@ -15,7 +15,8 @@ import spalp.experiments.toy  # noqa: F401 - registers the "toy" run kind
 from _helpers import assert_png
 from spalp import TaskSpace, plots
 from spalp.experiments.runs import RunSpec, execute_run
-from spalp.plots.curves import mean_se
+from spalp.plots._mpl import panel_grid
+from spalp.plots.curves import _legends, mean_se
 from spalp.plots.fits import off_spans
 from spalp.plots.mixtures import ellipse_params, nearest_snapshots
 from spalp.records import FITS, FitLog, find_runs, read_mixtures, read_run, write_csv
@@ -96,6 +97,35 @@ def test_plot_curves_without_rows(tmp_path: Path) -> None:
     (run / "curve.csv").write_text("episode,mastered\n", encoding="utf-8")
     with pytest.raises(ValueError, match="no run has curve rows yet"):
         plots.plot_curves([run], tmp_path / "c.png")
+
+
+def _panels(n: int, labels: list[list[str]]) -> tuple:
+    fig, axes = panel_grid(n, (2.0, 2.0))
+    for ax, names in zip(axes, labels, strict=True):
+        for name in names:
+            ax.plot([0, 1], [0, 1], label=name)
+    _legends(fig, axes)
+    return fig, axes
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_legends_one_per_panel_when_the_entries_differ(n: int) -> None:
+    names = [[f"a{i}", "b"] for i in range(n)]
+    fig, axes = _panels(n, names)
+    assert [[t.get_text() for t in ax.get_legend().get_texts()] for ax in axes] == names
+    assert not fig.legends and all(not ax.get_visible() for ax in fig.axes[n:])
+
+
+def test_legends_shared_in_the_spare_slot_or_below() -> None:
+    fig, axes = _panels(2 * 3 - 1, [["random (n=10)", "alp-gmm (n=10)"]] * 5)
+    assert all(ax.get_legend() is None for ax in axes) and not fig.legends
+    spare = fig.axes[5]
+    assert spare.get_visible() and not spare.axison
+    assert [t.get_text() for t in spare.get_legend().get_texts()] == ["random (n=10)",
+                                                                      "alp-gmm (n=10)"]
+    fig, axes = _panels(3, [["x", "y"]] * 3)  # a full grid: below the panels
+    assert all(ax.get_legend() is None for ax in axes)
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["x", "y"]
 
 
 def test_mean_se_uneven_seeds() -> None:

@@ -62,7 +62,25 @@ def _finish(ax: Any, title: str, xlabel: str, ylabel: str) -> None:
     ax.set_ylabel(ylabel)
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small", loc="best")
+
+
+def _legends(fig: Any, axes: list[Any]) -> None:
+    """One legend per panel, or, where every panel of several has the same entries, one legend
+    for all: in the grid's first unused slot, or below the panels when the grid is full."""
+    entries = [ax.get_legend_handles_labels() for ax in axes]
+    if len(axes) < 2 or any(labels != entries[0][1] for _, labels in entries):
+        for ax in axes:
+            ax.legend(fontsize="small", loc="best")
+        return
+    handles, labels = entries[0]
+    spare = [ax for ax in fig.axes if ax not in axes]
+    if spare:
+        spare[0].set_visible(True)
+        spare[0].axis("off")
+        spare[0].legend(handles, labels, loc="center", frameon=False)
+    else:
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0),
+                   ncol=min(len(labels), 5), frameon=False)  # fmt: skip
 
 
 def plot_curves(runs: Iterable[RunLike], out_png: PathLike) -> Path:
@@ -71,7 +89,8 @@ def plot_curves(runs: Iterable[RunLike], out_png: PathLike) -> Path:
     ``runs``: run directories or records (:meth:`~spalp.records.RunRecord.curve`: the toy's
     ``curve.csv``, an RL run's headline evaluation column). One panel per environment label (in a
     grid of up to three columns), one line per teacher label, named and coloured by its variant
-    alike in every panel and figure (:mod:`spalp.plots._style`).
+    alike in every panel and figure (:mod:`spalp.plots._style`); one legend for all the panels
+    where they have the same lines, else one per panel.
     Returns the PNG path; ``ValueError`` when no run has a curve row yet.
     """
     records = as_records(runs)
@@ -91,6 +110,7 @@ def plot_curves(runs: Iterable[RunLike], out_png: PathLike) -> Path:
         x_names = sorted({curves[id(r)][2] for r in panel})
         toy = all(r.kind == "toy" for r in panel)
         _finish(ax, env, " / ".join(x_names), "mastered (%)" if toy else "headline metric (%)")
+    _legends(fig, axes)
     fig.suptitle("% mastered: mean ± standard error over seeds (n = number of seeds)")
     fig.tight_layout()
     return save(fig, out_png)
@@ -147,6 +167,7 @@ def plot_eval_curve(runs: Iterable[RunLike], out_png: PathLike) -> Path:
         if returns and not rates:
             ylabel = "mean test return"
         _finish(ax, env, "environment steps", ylabel)
+    _legends(fig, axes)
     fig.suptitle("Test-set evaluation: mean ± standard error over seeds (n = number of seeds)")
     fig.tight_layout()
     return save(fig, out_png)
