@@ -347,6 +347,30 @@ def test_teacher_options_layering():
         teacher_options(profile, "random", None, bad)
 
 
+def test_teacher_table_named_by_an_alias():
+    from spalp.rl.teachers import teacher_options
+
+    profile = get_profile("stump-tracks")
+    cfg = resolve_config(profile.sac, {"teacher": {"ALP_GMM": {"fit_rate": 70}}})
+    assert teacher_options(profile, "alpgmm", None, cfg)["fit_rate"] == 70
+    both = resolve_config(profile.sac, {"teacher": {"alpgmm": {"fit_rate": 70},
+                                                    "alp-gmm": {"fit_rate": 80}}})  # fmt: skip
+    with pytest.raises(ValueError, match=r"\[teacher.alpgmm\] and \[teacher.alp-gmm\] both name"):
+        teacher_options(profile, "random", None, both)
+
+
+def test_teacher_sections_of_another_teacher_are_refused_not_an_alias():
+    from spalp.rl.config import check_teacher_sections
+
+    check_teacher_sections({"teacher": {"goalgan": {"noise_level": 0.1}}}, "goal-gan", where="c")
+    check_teacher_sections({"teacher": {"fit_rate": 5}}, "riac", where="c")
+    with pytest.raises(ValueError, match=r"c: \[teacher.alpgmm\] sets options of the alpgmm "
+                                         r"teacher, but this run trains goal-gan"):
+        check_teacher_sections({"teacher": {"alpgmm": {"fit_rate": 5}}}, "goalgan", where="c")
+    with pytest.raises(ValueError, match=r"\[teacher.poet\] sets options"):
+        check_teacher_sections({"teacher": {"poet": {}}}, "random", where="c")
+
+
 def test_bad_teacher_option_leaves_no_run(tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_text("[teacher.alp-gmm]\nfit_rat = 3\n")

@@ -262,7 +262,13 @@ def check_teacher_sections(user: Mapping[str, Any], teacher: str, *, where: str)
 
     trained = get_class(teacher).name
     for key, value in user.get("teacher", {}).items():
-        if isinstance(value, Mapping) and key != trained:
+        if not isinstance(value, Mapping):
+            continue
+        try:
+            named = get_class(key).name  # an alias names its teacher
+        except ValueError:
+            named = None
+        if named != trained:
             raise ValueError(
                 f"{where}: [teacher.{key}] sets options of the {key} teacher, but this run trains "
                 f"{trained} (--teacher); remove the section, rename it [teacher.{trained}], or "

@@ -27,12 +27,7 @@ def teacher_options(
     cls = get_class(teacher_name)  # ValueError naming the available teachers
     params = inspect.signature(cls.__init__).parameters
     shared = {k: v for k, v in cfg["teacher"].items() if not isinstance(v, dict)}
-    for key, value in cfg["teacher"].items():
-        if isinstance(value, dict) and key not in available():
-            raise ValueError(
-                f"config: [teacher.{key}] names no teacher; teachers: {', '.join(available())}"
-            )
-    own = cfg["teacher"].get(cls.name, {})
+    own = _teacher_tables(cfg["teacher"]).get(cls.name, {})
     options = {**profile.teacher_options.get(cls.name, {}), **shared, **own}
     if "reward_range" in params and "reward_range" not in options:
         if profile.reward_range is not None:
@@ -53,6 +48,29 @@ def teacher_options(
     if "reward_range" in options:
         options["reward_range"] = tuple(options["reward_range"])
     return options
+
+
+def _teacher_tables(section: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The ``[teacher.<name>]`` tables of a config's ``[teacher]`` section by canonical teacher
+    name (an alias such as ``goalgan`` names ``goal-gan``); ``ValueError`` for a table naming no
+    teacher or two tables naming the same one."""
+    tables: dict[str, tuple[str, dict[str, Any]]] = {}
+    for key, value in section.items():
+        if not isinstance(value, dict):
+            continue
+        try:
+            name = get_class(key).name
+        except ValueError:
+            raise ValueError(
+                f"config: [teacher.{key}] names no teacher; teachers: {', '.join(available())}"
+            ) from None
+        if name in tables:
+            raise ValueError(
+                f"config: [teacher.{tables[name][0]}] and [teacher.{key}] both name the {name} "
+                "teacher; keep one table"
+            )
+        tables[name] = (key, value)
+    return {name: value for name, (_, value) in tables.items()}
 
 
 def make_teacher(
