@@ -4,6 +4,8 @@
     python scripts/results_docs.py --write    # rewrite the tables from the data
     python scripts/results_docs.py --figures  # redraw the documents' figures from the data
     python scripts/results_docs.py --collect NAME SWEEP_DIR ...   # data/NAME.csv from sweeps
+    python scripts/results_docs.py --collect-part NAME PART SWEEP_DIR ...  # one piece of it
+    python scripts/results_docs.py --merge NAME    # data/NAME.csv from its committed pieces
 
 A generated table sits in its document between two markers::
 
@@ -526,6 +528,39 @@ def collect(name: str, sweeps: list[Path]) -> list[Path]:
     return [*written, write_wall_times(DATA, name, sweeps)]
 
 
+def parts_dir(name: str) -> Path:
+    """Where the pieces of ``data/<name>.csv`` are kept: ``data/<name>_parts/``; ``ValueError``
+    for a name that is not letters, digits, '-' or '_'."""
+    if not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise ValueError(f"data name must be letters, digits, '-' or '_', got {name!r}")
+    return DATA / f"{name}_parts"
+
+
+def collect_part(name: str, part: str, sweeps: list[Path]) -> list[Path]:
+    """One piece of ``data/<name>.csv`` (``data/<name>_parts/<part>.csv``, its curves and wall
+    times) from sweep folders: results committed as they come, for runs made over several
+    sessions whose folders do not outlive them; :func:`merge` joins the pieces."""
+    from spalp.experiments.data import write_sweep_data, write_wall_times
+
+    folder = parts_dir(name)
+    folder.mkdir(exist_ok=True)
+    written = write_sweep_data(folder, part, [("all", sweep) for sweep in sweeps])
+    return [*written, write_wall_times(folder, part, sweeps)]
+
+
+def merge(name: str) -> list[Path]:
+    """``data/<name>.csv``, its curves and wall times from every piece in ``data/<name>_parts/``
+    (:func:`collect_part`): the files one ``--collect`` of all the sweep folders would write."""
+    from spalp.experiments.data import merge_parts
+
+    folder = parts_dir(name)
+    parts = sorted(p.with_suffix("") for p in folder.glob("*.csv")
+                   if not p.stem.endswith(("_curves", "_wall")))  # fmt: skip
+    if not parts:
+        raise ValueError(f"{_shown(folder)} holds no pieces (see --collect-part)")
+    return merge_parts(DATA, name, parts)
+
+
 def _shown(path: Path) -> Path:
     return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
 
@@ -538,6 +573,10 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--figures", action="store_true", help="redraw the figures from the data")
     mode.add_argument("--collect", nargs="+", metavar=("NAME", "SWEEP_DIR"),
                       help="write data/NAME.csv from the runs of these sweep folders")
+    mode.add_argument("--collect-part", nargs="+", metavar=("NAME", "PART", "SWEEP_DIR"),
+                      help="write data/NAME_parts/PART.csv from the runs of these sweep folders")
+    mode.add_argument("--merge", metavar="NAME",
+                      help="write data/NAME.csv from the pieces in data/NAME_parts/")
     mode.add_argument("--collect-point-mass", nargs="+", metavar=("NAME", "LABEL=DIR"),
                       help="write data/NAME.csv from point-mass run folders, each labelled")
     mode.add_argument("--collect-evaluations", nargs=3, metavar=("NAME", "KIND", "FOLDER"),
@@ -548,6 +587,21 @@ def main(argv: list[str] | None = None) -> int:
         if len(args.collect) < 2:
             parser.error("--collect needs a name and at least one sweep folder")
         for path in collect(args.collect[0], [Path(d) for d in args.collect[1:]]):
+            print(f"wrote {_shown(path)}")
+        return 0
+    if args.collect_part or args.merge:
+        if args.collect_part and len(args.collect_part) < 3:
+            parser.error("--collect-part needs a name, a part and at least one sweep folder")
+        try:
+            if args.merge:
+                written = merge(args.merge)
+            else:
+                name, part, *folders = args.collect_part
+                written = collect_part(name, part, [Path(d) for d in folders])
+        except (OSError, ValueError) as exc:
+            print(f"results_docs: {exc}", file=sys.stderr)
+            return 2
+        for path in written:
             print(f"wrote {_shown(path)}")
         return 0
     if args.collect_point_mass:

@@ -93,3 +93,59 @@ def test_evaluation_rows_refuse_other_file_names(tmp_path):
         evaluation_rows(tmp_path, "stump-tracks")
     with pytest.raises(ValueError, match="no <teacher>"):
         evaluation_rows(tmp_path / "empty", "stump-tracks")
+
+
+@pytest.fixture(scope="module")
+def two_sweeps(tmp_path_factory):
+    """Two small toy sweeps with different names (so different run paths), as two rows of a
+    comparison run in two sessions."""
+    from spalp.experiments import toy  # noqa: F401 (registers the toy run kind)
+    from spalp.experiments.config import sweep_config
+    from spalp.experiments.sweep import run_sweep
+
+    folders = []
+    for name in ("a", "b"):
+        out = tmp_path_factory.mktemp(f"sweep-{name}")
+        config = {"kind": "toy", "name": name, "length": 1000, "seeds": [0, 1],
+                  "teachers": ["random", "alp-gmm"]}  # fmt: skip
+        assert run_sweep(sweep_config(config).specs, out, jobs=1, progress=False).ok
+        folders.append(out)
+    return folders
+
+
+def test_pieces_merge_to_what_one_collection_writes(two_sweeps, tmp_path, monkeypatch, capsys):
+    """--collect-part per sweep folder, then --merge: the same bytes as one --collect of both."""
+    monkeypatch.setattr(docs, "DATA", tmp_path / "whole")
+    (tmp_path / "whole").mkdir()
+    whole = docs.collect("t", two_sweeps)
+    monkeypatch.setattr(docs, "DATA", tmp_path / "pieces")
+    (tmp_path / "pieces").mkdir()
+    for part, folder in zip(("a", "b"), two_sweeps, strict=True):
+        assert docs.main(["--collect-part", "t", part, str(folder)]) == 0
+    assert sorted(p.name for p in (tmp_path / "pieces" / "t_parts").iterdir()) == [
+        "a.csv", "a_curves.csv", "a_wall.csv", "b.csv", "b_curves.csv", "b_wall.csv"]
+    assert docs.main(["--merge", "t"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    for path in whole:
+        assert (tmp_path / "pieces" / path.name).read_bytes() == path.read_bytes(), path.name
+
+
+def test_a_run_in_two_pieces_and_bad_pieces_are_refused(two_sweeps, tmp_path, monkeypatch,
+                                                        capsys):  # fmt: skip
+    monkeypatch.setattr(docs, "DATA", tmp_path)
+    assert docs.main(["--merge", "t"]) == 2  # no pieces yet
+    assert "no pieces" in capsys.readouterr().err
+    assert docs.main(["--collect-part", "t", "a", str(two_sweeps[0])]) == 0
+    assert docs.main(["--collect-part", "t", "again", str(two_sweeps[0])]) == 0
+    assert docs.main(["--merge", "t"]) == 2
+    assert "in both" in capsys.readouterr().err
+    (tmp_path / "t_parts" / "again_wall.csv").unlink()
+    (tmp_path / "t_parts" / "again.csv").write_text("run,split\n", encoding="utf-8")
+    assert docs.main(["--merge", "t"]) == 2
+    assert "not a run table" in capsys.readouterr().err
+    for bad in (["--collect-part", "../t", "a", str(two_sweeps[0])],
+                ["--collect-part", "t", "../a", str(two_sweeps[0])],
+                ["--collect-part", "t", "c", str(tmp_path)], ["--merge", "a/b"]):
+        assert docs.main(bad) == 2, bad
+        assert capsys.readouterr().err.count("\n") == 1
+    assert not (tmp_path.parent / "t_parts").exists()

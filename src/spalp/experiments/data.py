@@ -40,6 +40,8 @@ __all__ = [
     "DataRecord",
     "curve_rows",
     "evaluation_rows",
+    "merge_parts",
+    "read_curve_points",
     "read_curves",
     "read_data",
     "read_wall_times",
@@ -166,8 +168,12 @@ def write_wall_times(data_dir: str | os.PathLike[str], name: str, sweeps: Iterab
                 rows.append({"run": path.relative_to(root).as_posix(), "env": record.env,
                              "teacher": record.teacher, "seed": record.seed,
                              "wall_seconds": float(wall)})  # fmt: skip
-    rows.sort(key=lambda r: (r["env"], r["run"]))
-    return atomic_write_text(Path(data_dir) / f"{name}_wall.csv", _csv_text(WALL_COLUMNS, rows))
+    return _write_wall(Path(data_dir), name, rows)
+
+
+def _write_wall(data_dir: Path, name: str, rows: list[dict[str, Any]]) -> Path:
+    rows = sorted(rows, key=lambda r: (r["env"], r["run"]))
+    return atomic_write_text(data_dir / f"{name}_wall.csv", _csv_text(WALL_COLUMNS, rows))
 
 
 def read_wall_times(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
@@ -323,6 +329,55 @@ def read_curves(path: str | os.PathLike[str], metric: str | None = None) -> Curv
             points.setdefault((raw["split"], raw["run"]), []).append(point)
     return {k: (np.array([x for x, _ in v]), np.array([y for _, y in v]))
             for k, v in points.items()}  # fmt: skip
+
+
+def read_curve_points(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The points of a curves file written by :func:`write_data` as the rows it was written
+    from (``x`` an int, ``value`` a float); ``ValueError`` naming the file and line."""
+    path = Path(path)
+    with path.open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        if list(reader.fieldnames or []) != list(_CURVE_COLUMNS):
+            raise ValueError(f"{path} is not a curves file: its header must be {_CURVE_COLUMNS}")
+        points = []
+        for line, raw in enumerate(reader, start=2):
+            try:
+                points.append({**raw, "x": int(raw["x"]), "value": float(raw["value"])})
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{path} line {line}: {exc}") from None
+    return points
+
+
+def _part_files(part: Path) -> tuple[Path, Path, Path]:
+    return (part.with_name(f"{part.name}.csv"), part.with_name(f"{part.name}_curves.csv"),
+            part.with_name(f"{part.name}_wall.csv"))  # fmt: skip
+
+
+def merge_parts(
+    data_dir: str | os.PathLike[str], name: str, parts: Sequence[str | os.PathLike[str]]
+) -> list[Path]:
+    """``<data_dir>/<name>.csv``, its curves and its wall times from *parts*: data written a
+    piece at a time (``<part>.csv``, ``<part>_curves.csv`` and ``<part>_wall.csv`` of
+    :func:`write_sweep_data` and :func:`write_wall_times`, e.g. one per sweep folder, kept
+    when the folders could not be). The files equal those one collection of every folder
+    would write. ``ValueError`` when a run is in two parts or a part lacks a file."""
+    runs: list[dict[str, Any]] = []
+    curves: list[dict[str, Any]] = []
+    walls: list[dict[str, Any]] = []
+    seen: dict[tuple[str, str], Path] = {}
+    for part in map(Path, parts):
+        table, curve_file, wall_file = _part_files(part)
+        for row in read_data(table):
+            key = (row["split"], row["run"])
+            if key in seen:
+                raise ValueError(f"run {row['run']} ({row['split']}) is in both {seen[key]} "
+                                 f"and {table}")  # fmt: skip
+            seen[key] = table
+            runs.append(row)
+        curves += read_curve_points(curve_file) if curve_file.is_file() else []
+        walls += read_wall_times(wall_file)
+    written = write_data(data_dir, name, runs, curves)
+    return [*written, _write_wall(Path(data_dir), name, walls)]
 
 
 class DataRecord(RunRecord):
