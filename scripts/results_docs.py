@@ -531,8 +531,9 @@ def collect(name: str, sweeps: list[Path]) -> list[Path]:
 def parts_dir(name: str) -> Path:
     """Where the pieces of ``data/<name>.csv`` are kept: ``data/<name>_parts/``; ``ValueError``
     for a name that is not letters, digits, '-' or '_'."""
-    if not name or not all(c.isalnum() or c in "-_" for c in name):
-        raise ValueError(f"data name must be letters, digits, '-' or '_', got {name!r}")
+    from spalp.experiments.data import _check_name
+
+    _check_name(name)
     return DATA / f"{name}_parts"
 
 
