@@ -189,6 +189,14 @@ def toy_zoo() -> str:
     return report(read_data(DATA / "toy_zoo.csv"), read_curves(DATA / "toy_zoo_curves.csv"))
 
 
+def toy_zoo_ranks() -> str:
+    """docs/results/toy_zoo.md's mean ranks with ties shared (descriptive, not in its plan)."""
+    from spalp.experiments.data import read_curves
+    from spalp.experiments.toy_zoo import mid_ranks
+
+    return mid_ranks(read_data(DATA / "toy_zoo.csv"), read_curves(DATA / "toy_zoo_curves.csv"))
+
+
 def toy_zoo_wall() -> str:
     """docs/results/toy_zoo.md's wall times per teacher (data/toy_zoo_wall.csv: this machine's
     measurement, not a result a rerun reproduces)."""
@@ -466,6 +474,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "toy_baselines": ("toy_baselines.md", toy_baselines),
     "beyond": ("beyond.md", beyond),
     "toy_zoo": ("toy_zoo.md", toy_zoo),
+    "toy_zoo_ranks": ("toy_zoo.md", toy_zoo_ranks),
     "toy_zoo_wall": ("toy_zoo.md", toy_zoo_wall),
     "walker": ("README.md", walker),
     "ball": ("README.md", ball),
@@ -488,7 +497,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
 #: While that file is absent *and* the document has no markers for the block, ``--check`` and
 #: ``--figures`` report it as pending and skip it; markers without the data, or the data without
 #: markers, are errors (a deleted data file cannot pass as pending).
-AWAITING: dict[str, str] = {"toy_zoo": "toy_zoo.csv",
+AWAITING: dict[str, str] = {"toy_zoo": "toy_zoo.csv", "toy_zoo_ranks": "toy_zoo.csv",
                             "toy_zoo_wall": "toy_zoo_wall.csv"}
 
 

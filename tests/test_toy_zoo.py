@@ -12,6 +12,7 @@ from spalp.experiments.toy_zoo import (
     ROWS,
     TEACHERS,
     mean_mastered,
+    mid_ranks,
     report,
 )
 
@@ -88,3 +89,22 @@ def test_holm_is_over_the_whole_family():
     family = toy_zoo._family(values, ROWS)
     assert [c.p_holm for c in family.values()] == holm([c.p for c in family.values()])
 
+
+
+def test_mid_ranks_let_tied_teachers_share_a_rank():
+    def final(row, teacher, seed):  # every teacher at 100 % but random, below
+        return 10.0 if teacher == "random" else 100.0
+
+    runs, curves = _data(rows=ROWS[:2], final=final)
+    table = mid_ranks(runs, curves)
+    assert "Over 2 rows" in table
+    lines = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()[4:]}
+    shared = (1 + len(TEACHERS) - 1) / 2  # ranks 1 .. 9 shared by the nine tied teachers
+    for t in TEACHERS[1:]:
+        assert f"| {shared:.2f} |" in lines[t]
+    assert lines["random"].startswith(f"| random | {len(TEACHERS):.2f} |")
+
+
+def test_mid_ranks_skip_incomplete_rows():
+    runs, curves = _data(rows=ROWS[:2], drop={(ROWS[1], "adr", 1000)})
+    assert mid_ranks(runs, curves).startswith("Over 1 rows")

@@ -26,7 +26,7 @@ from spalp.experiments.stats import (
     share_at,
 )
 
-__all__ = ["METRICS", "REFERENCES", "ROWS", "TEACHERS", "mean_mastered", "report"]
+__all__ = ["METRICS", "REFERENCES", "ROWS", "TEACHERS", "mean_mastered", "mid_ranks", "report"]
 
 #: The plan's rows, in its order.
 ROWS = ("d2-linear-notl", "d2-linear-tl", "d2-sigmoid-notl", "d2-sigmoid-tl", "d3-linear-notl",
@@ -161,3 +161,25 @@ def report(rows: Sequence[dict[str, Any]], curves: Curves) -> str:
         lines += _row_table(row, values, families)
     lines += _ties(values["final_mastered"], families["final_mastered"])
     return "\n".join(lines) + "\n"
+
+
+def mid_ranks(rows: Sequence[dict[str, Any]], curves: Curves) -> str:
+    """Mean rank of every teacher over the complete rows, ties sharing the mean of their ranks
+    (``scipy.stats.rankdata``, "average"), for both metrics (Markdown).
+
+    Descriptive and not in the plan: its summary breaks ties of the final % mastered in the
+    plan's teacher order, which decides the ranks of a row where several teachers end at 100 %;
+    here tied teachers share one rank, and the mean % mastered ranks their speed.
+    """
+    from scipy.stats import rankdata
+
+    rows = mean_mastered(rows, curves)
+    values = {m: _values(rows, m) for m in METRICS}
+    complete = _complete(values["final_mastered"])
+    ranks = {m: np.mean([rankdata([-values[m][(row, t)].mean() for t in TEACHERS])
+                         for row in complete], axis=0) for m in METRICS}  # fmt: skip
+    head = ["teacher"] + [f"mean rank, {name} (ties share)" for name in METRICS.values()]
+    lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * len(METRICS)]
+    for i, t in enumerate(TEACHERS):
+        lines.append(f"| {t} | " + " | ".join(f"{ranks[m][i]:.2f}" for m in METRICS) + " |")
+    return "\n".join([f"Over {len(complete)} rows (1 = best):", "", *lines]) + "\n"
