@@ -197,6 +197,13 @@ def toy_zoo_ranks() -> str:
     return mid_ranks(read_data(DATA / "toy_zoo.csv"), read_curves(DATA / "toy_zoo_curves.csv"))
 
 
+def toy_zoo_teachers() -> str:
+    """docs/results/toy_zoo.md's final teacher metrics (descriptive, as its plan has them)."""
+    from spalp.experiments.toy_zoo import teacher_metrics
+
+    return teacher_metrics(read_data(DATA / "toy_zoo.csv"))
+
+
 def toy_zoo_wall() -> str:
     """docs/results/toy_zoo.md's wall times per teacher (data/toy_zoo_wall.csv: this machine's
     measurement, not a result a rerun reproduces)."""
@@ -475,6 +482,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "beyond": ("beyond.md", beyond),
     "toy_zoo": ("toy_zoo.md", toy_zoo),
     "toy_zoo_ranks": ("toy_zoo.md", toy_zoo_ranks),
+    "toy_zoo_teachers": ("toy_zoo.md", toy_zoo_teachers),
     "toy_zoo_wall": ("toy_zoo.md", toy_zoo_wall),
     "walker": ("README.md", walker),
     "ball": ("README.md", ball),
@@ -497,8 +505,7 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
 #: While that file is absent *and* the document has no markers for the block, ``--check`` and
 #: ``--figures`` report it as pending and skip it; markers without the data, or the data without
 #: markers, are errors (a deleted data file cannot pass as pending).
-AWAITING: dict[str, str] = {"toy_zoo": "toy_zoo.csv", "toy_zoo_ranks": "toy_zoo.csv",
-                            "toy_zoo_wall": "toy_zoo_wall.csv"}
+AWAITING: dict[str, str] = {}
 
 
 def pending(name: str, text: str | None = None) -> bool:

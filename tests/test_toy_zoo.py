@@ -14,6 +14,7 @@ from spalp.experiments.toy_zoo import (
     mean_mastered,
     mid_ranks,
     report,
+    teacher_metrics,
 )
 
 X = np.arange(CURVE_POINTS) * 1000.0
@@ -108,3 +109,22 @@ def test_mid_ranks_let_tied_teachers_share_a_rank():
 def test_mid_ranks_skip_incomplete_rows():
     runs, curves = _data(rows=ROWS[:2], drop={(ROWS[1], "adr", 1000)})
     assert mid_ranks(runs, curves).startswith("Over 1 rows")
+
+
+def test_teacher_metrics_give_median_and_range_per_row():
+    runs, _ = _data(rows=ROWS[:2])
+    for r in runs:
+        r["teacher_k"] = float(r["seed"] - 1000)  # 0 .. 9 on every row
+    table = teacher_metrics(runs, cited=[("adr", "k")])
+    assert "| row | adr: k |" in table
+    assert f"| {ROWS[0]} | 4.5 [0, 9] |" in table and f"| {ROWS[1]} | 4.5 [0, 9] |" in table
+
+
+def test_teacher_metrics_name_a_missing_or_bad_metric():
+    runs, _ = _data(rows=ROWS[:1])
+    with pytest.raises(ValueError, match="adr run has no number teacher_k"):
+        teacher_metrics(runs, cited=[("adr", "k")])
+    for r in runs:
+        r["teacher_k"] = "nan"
+    with pytest.raises(ValueError, match="no finite teacher_k for adr"):
+        teacher_metrics(runs, cited=[("adr", "k")])

@@ -26,7 +26,8 @@ from spalp.experiments.stats import (
     share_at,
 )
 
-__all__ = ["METRICS", "REFERENCES", "ROWS", "TEACHERS", "mean_mastered", "mid_ranks", "report"]
+__all__ = ["METRICS", "REFERENCES", "ROWS", "TEACHERS", "mean_mastered", "mid_ranks", "report",
+           "teacher_metrics"]
 
 #: The plan's rows, in its order.
 ROWS = ("d2-linear-notl", "d2-linear-tl", "d2-sigmoid-notl", "d2-sigmoid-tl", "d3-linear-notl",
@@ -183,3 +184,37 @@ def mid_ranks(rows: Sequence[dict[str, Any]], curves: Curves) -> str:
     for i, t in enumerate(TEACHERS):
         lines.append(f"| {t} | " + " | ".join(f"{ranks[m][i]:.2f}" for m in METRICS) + " |")
     return "\n".join([f"Over {len(complete)} rows (1 = best):", "", *lines]) + "\n"
+
+
+#: The final teacher metrics that docs/results/toy_zoo.md cites: (teacher, metric) in its order.
+CITED_METRICS = (("adr", "mean_width_fraction"), ("spdl", "kl_to_target"),
+                 ("goal-gan", "n_trainings"), ("goal-gan", "n_skipped_trainings"),
+                 ("goal-gan", "n_goids"), ("goal-gan", "n_labelled"))  # fmt: skip
+
+
+def _num(x: float) -> str:
+    return f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}"
+
+
+def teacher_metrics(rows: Sequence[dict[str, Any]],
+                    cited: Sequence[tuple[str, str]] = CITED_METRICS) -> str:
+    """Per row, the median [min, max] over seeds of each cited final teacher metric (the data's
+    ``teacher_<metric>`` columns; Markdown). Descriptive, as the plan has them: they say what a
+    teacher did and are not tested. ``ValueError`` when a run lacks a cited metric."""
+    def cell(row: str, teacher: str, metric: str) -> str:
+        runs = [r for r in rows if r["env"] == row and r["teacher_name"] == teacher]
+        try:
+            v = np.array([float(r[f"teacher_{metric}"]) for r in runs])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"{row}: a {teacher} run has no number teacher_{metric}") from None
+        if not v.size or not np.isfinite(v).all():
+            raise ValueError(f"{row}: no finite teacher_{metric} for {teacher}")
+        return f"{_num(np.median(v))} [{_num(v.min())}, {_num(v.max())}]"
+
+    present = [row for row in ROWS if any(r["env"] == row for r in rows)]
+    head = ["row"] + [f"{t}: {m}" for t, m in cited]
+    lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * len(cited)]
+    for row in present:
+        lines.append(f"| {row} | " + " | ".join(cell(row, t, m) for t, m in cited) + " |")
+    return "Median [min, max] over the seeds of each final teacher metric:\n\n" + \
+        "\n".join(lines) + "\n"
