@@ -91,7 +91,6 @@ def test_holm_is_over_the_whole_family():
     assert [c.p_holm for c in family.values()] == holm([c.p for c in family.values()])
 
 
-
 def test_mid_ranks_let_tied_teachers_share_a_rank():
     def final(row, teacher, seed):  # every teacher at 100 % but random, below
         return 10.0 if teacher == "random" else 100.0

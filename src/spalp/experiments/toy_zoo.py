@@ -142,11 +142,17 @@ def _summary(values: Values, family: dict[str, Comparison], rows: Sequence[str])
     return lines
 
 
+def _prepared(rows: Sequence[dict[str, Any]],
+              curves: Curves) -> tuple[dict[str, Values], list[str]]:
+    """Per metric, the values of every (row, teacher); and the rows complete for every teacher."""
+    with_mean = mean_mastered(rows, curves)
+    values = {m: _values(with_mean, m) for m in METRICS}
+    return values, _complete(values["final_mastered"])
+
+
 def report(rows: Sequence[dict[str, Any]], curves: Curves) -> str:
     """The plan's tables (Markdown) from the zoo's run rows and curves."""
-    rows = mean_mastered(rows, curves)
-    values = {m: _values(rows, m) for m in METRICS}
-    complete = _complete(values["final_mastered"])
+    values, complete = _prepared(rows, curves)
     missing = [row for row in ROWS if row not in complete]
     families = {m: _family(values[m], complete) for m in METRICS}
     n = len(families["final_mastered"])
@@ -174,9 +180,7 @@ def mid_ranks(rows: Sequence[dict[str, Any]], curves: Curves) -> str:
     """
     from scipy.stats import rankdata
 
-    rows = mean_mastered(rows, curves)
-    values = {m: _values(rows, m) for m in METRICS}
-    complete = _complete(values["final_mastered"])
+    values, complete = _prepared(rows, curves)
     ranks = {m: np.mean([rankdata([-values[m][(row, t)].mean() for t in TEACHERS])
                          for row in complete], axis=0) for m in METRICS}  # fmt: skip
     head = ["teacher"] + [f"mean rank, {name} (ties share)" for name in METRICS.values()]
